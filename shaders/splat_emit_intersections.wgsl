@@ -1,0 +1,37 @@
+// Pass 3: every splat writes one (tile, depth, splat) key per tile of its rectangle, rows outer and columns inner,
+// at its prefix-sum offset. Slots from M to the power-of-two sort size P are filled with the largest key.
+
+@group(0) @binding(0) var<storage, read_write> projected: array<f32>;
+@group(0) @binding(1) var<storage, read_write> rects: array<u32>;
+@group(0) @binding(2) var<storage, read_write> offsets: array<u32>;
+@group(0) @binding(3) var<storage, read_write> info: array<u32>;
+@group(0) @binding(4) var<storage, read_write> key_tile: array<u32>;
+@group(0) @binding(5) var<storage, read_write> key_depth: array<u32>;
+@group(0) @binding(6) var<storage, read_write> key_id: array<u32>;
+
+@compute @workgroup_size(256, 1, 1)
+fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = gid.x + gid.y * nwg.x * 256u;
+    let n = info[0];
+    let m = info[3];
+    let p = info[11];
+    if (i < n) {
+        var at = offsets[i];
+        let depth = bitcast<u32>(projected[i * 12u + 9u]);
+        let gw = info[6];
+        for (var ty = rects[4u * i + 2u]; ty < rects[4u * i + 3u]; ty++) {
+            for (var tx = rects[4u * i + 0u]; tx < rects[4u * i + 1u]; tx++) {
+                key_tile[at] = ty * gw + tx;
+                key_depth[at] = depth;
+                key_id[at] = i;
+                at++;
+            }
+        }
+    }
+    let pad = m + i;
+    if (pad < p) {
+        key_tile[pad] = 0xffffffffu;
+        key_depth[pad] = 0xffffffffu;
+        key_id[pad] = 0xffffffffu;
+    }
+}

@@ -1,0 +1,207 @@
+//! The `fit` configuration: what runs (stages), on what subject, with which training recipe.
+//!
+//! One TOML file drives a run; `configs/gaussian_avatars.toml` is GaussianAvatars' published recipe and
+//! `configs/demo.toml` the small CPU default that is embedded in the binary. Every field is documented here and in
+//! the TOML files; unknown fields are rejected so a typo cannot silently fall back to a default. The config that
+//! ran is written to `runs/<name>/config.toml`.
+
+use serde::{Deserialize, Serialize};
+
+use super::optim::AdamConfig;
+use crate::data::capture::CaptureConfig;
+
+/// The embedded default configuration (`configs/demo.toml`).
+pub const DEMO_TOML: &str = include_str!("../../configs/demo.toml");
+
+/// A whole `fit` run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FitConfig {
+    /// Run name: outputs go to `<out>/<name>/`.
+    pub name: String,
+    /// Seed of every random choice (initial colours, camera order, split samples).
+    pub seed: u64,
+    /// Stages, run in this order; each is resumable and writes under the run folder. Known: `reconstruct`.
+    pub stages: Vec<String>,
+    /// The procedural subject made when no `--data` is given (see `data::capture::CaptureConfig`).
+    pub capture: CaptureConfig,
+    /// The GaussianAvatars training recipe.
+    pub train: TrainConfig,
+    /// Renderer settings used for training and evaluation.
+    pub render: RenderSection,
+    /// Checkpointing.
+    pub checkpoint: CheckpointConfig,
+    /// Evaluation, turntable and curves.
+    pub eval: EvalConfig,
+    /// Extra supervision added to the training loss (see [`super::terms`]).
+    #[serde(default)]
+    pub extra_losses: Vec<LossTermSpec>,
+}
+
+/// The training recipe (docs/avatar.md §4). Iterations count from 1, as in GaussianAvatars.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Number of iterations (GA: 600 000).
+    pub iterations: u64,
+    /// Maximum SH degree (GA: 3).
+    pub sh_degree: u32,
+    /// The active SH degree grows by one every this many iterations (GA: 1000).
+    pub sh_increase_interval: u64,
+    /// Initial learning rate of the local means, times the scene extent E (GA: 0.005).
+    pub position_lr_init: f64,
+    /// Final learning rate of the local means, times E (GA: 0.00005).
+    pub position_lr_final: f64,
+    /// Iterations over which the mean learning rate decays log-linearly (GA: 600 000).
+    pub position_lr_max_steps: u64,
+    /// Learning rate of the SH DC coefficients (GA: 0.0025); higher bases use it divided by 20.
+    pub feature_lr: f64,
+    /// Learning rate of the logit opacities (GA: 0.05).
+    pub opacity_lr: f64,
+    /// Learning rate of the local log scales (GA: 0.017).
+    pub scaling_lr: f64,
+    /// Learning rate of the local rotations (GA: 0.001).
+    pub rotation_lr: f64,
+    /// Fine-tune the per-timestep head parameters (pose, jaw, eyes, translation, expression) through the render.
+    pub finetune_head: bool,
+    /// Learning rate of the global rotation, neck, jaw and eye poses (GA: 1e-5).
+    pub head_pose_lr: f64,
+    /// Learning rate of the translation (GA: 1e-6).
+    pub head_translation_lr: f64,
+    /// Learning rate of the expression coefficients (GA: 1e-3).
+    pub head_expr_lr: f64,
+    /// Weight of D-SSIM in the photometric loss (1 − λ)·L1 + λ·(1 − SSIM) (GA: 0.2).
+    pub lambda_dssim: f64,
+    /// Weight of the local-position regulariser mean(relu(‖μ_local‖ − threshold_xyz)) (GA: 0.01).
+    pub lambda_xyz: f64,
+    /// Threshold of the position regulariser, in face-normalised units (GA: 1.0).
+    pub threshold_xyz: f64,
+    /// Weight of the scale regulariser mean(‖relu(exp(s_local) − threshold_scale)‖) (GA: 1.0).
+    pub lambda_scale: f64,
+    /// Threshold of the scale regulariser, face-normalised (GA: 0.6).
+    pub threshold_scale: f64,
+    /// Densification runs for iterations strictly above this (GA: 10 000).
+    pub densify_from_iter: u64,
+    /// Statistics, densification and opacity resets stop at this iteration (GA: 600 000).
+    pub densify_until_iter: u64,
+    /// Densify and prune every this many iterations (GA: 2000).
+    pub densification_interval: u64,
+    /// Average view-space gradient norm (NDC) that triggers densification (GA: 0.0002).
+    pub densify_grad_threshold: f32,
+    /// Clone/split boundary on the max world scale, as a fraction of E (GA: 0.01).
+    pub percent_dense: f32,
+    /// Prune Gaussians with opacity below this (GA: 0.005).
+    pub min_opacity: f32,
+    /// Opacity reset every this many iterations (GA: 60 000); also enables screen-size pruning after it.
+    pub opacity_reset_interval: u64,
+    /// Screen radius in pixels above which Gaussians are pruned once past the first opacity reset (GA: 20).
+    pub max_screen_size: f32,
+    /// Prune Gaussians whose max world scale exceeds this fraction of E (with screen-size pruning; GA: 0.1).
+    pub big_extent_factor: f32,
+    /// Render over white (GA's `--white_background`); also resets opacity once at `densify_from_iter`.
+    pub white_background: bool,
+    /// Adam hyper-parameters.
+    pub adam: AdamConfig,
+    /// Record loss and PSNR of the training view every this many iterations for the curve.
+    pub log_interval: u64,
+}
+
+/// Renderer options that a run may change (the rest are GaussianAvatars parity).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RenderSection {
+    /// Near plane in camera depth (GA's rasterizer: 0.2; our default 0.01 suits close cameras).
+    pub near: f32,
+    /// Far plane.
+    pub far: f32,
+}
+
+/// Checkpoint cadence.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CheckpointConfig {
+    /// Write a checkpoint every this many iterations (and at the end of each stage).
+    pub interval: u64,
+    /// Keep the newest this many checkpoints per stage.
+    pub keep: usize,
+}
+
+/// Evaluation and figures.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EvalConfig {
+    /// Evaluate the validation camera for the curve every this many iterations (0 = only at the end).
+    pub interval: u64,
+    /// Turntable frames, evenly spaced in azimuth (12 = every 30°).
+    pub turntable_frames: u32,
+    /// Turntable image size in pixels (square).
+    pub turntable_resolution: u32,
+    /// Turntable camera distance from the head centre, in metres.
+    pub turntable_distance: f32,
+    /// Turntable focal length in pixels.
+    pub turntable_focal: f32,
+}
+
+/// One extra loss term: a registered kind, its weight and kind-specific options.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LossTermSpec {
+    /// Registered kind (see `avatar::terms::build_term`).
+    pub kind: String,
+    /// Weight of the term in the total loss.
+    pub weight: f64,
+    /// Kind-specific options.
+    #[serde(default)]
+    pub options: toml::Table,
+}
+
+impl FitConfig {
+    /// The embedded demo configuration.
+    pub fn demo() -> Self {
+        Self::from_toml(DEMO_TOML).expect("configs/demo.toml is valid")
+    }
+
+    /// Parses and validates a TOML text.
+    pub fn from_toml(text: &str) -> Result<Self, String> {
+        let cfg: FitConfig = toml::from_str(text).map_err(|e| e.to_string())?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// The config as TOML (what `runs/<name>/config.toml` holds).
+    pub fn to_toml(&self) -> String {
+        toml::to_string_pretty(self).expect("a FitConfig always serialises")
+    }
+
+    /// Checks values that would make training meaningless or crash.
+    pub fn validate(&self) -> Result<(), String> {
+        let t = &self.train;
+        let positive = [
+            ("train.iterations", t.iterations as f64),
+            ("train.sh_increase_interval", t.sh_increase_interval as f64),
+            ("train.densification_interval", t.densification_interval as f64),
+            ("train.opacity_reset_interval", t.opacity_reset_interval as f64),
+            ("train.position_lr_max_steps", t.position_lr_max_steps as f64),
+            ("train.log_interval", t.log_interval as f64),
+            ("checkpoint.interval", self.checkpoint.interval as f64),
+        ];
+        for (name, v) in positive {
+            if !(v > 0.0) {
+                return Err(format!("{name} must be positive"));
+            }
+        }
+        if t.sh_degree > 3 {
+            return Err("train.sh_degree must be at most 3".into());
+        }
+        if !(0.0..=1.0).contains(&t.lambda_dssim) {
+            return Err("train.lambda_dssim must be in [0, 1]".into());
+        }
+        if self.stages.is_empty() {
+            return Err("stages must name at least one stage".into());
+        }
+        if self.name.is_empty() || self.name.contains(['/', '\\']) || self.name.starts_with('.') {
+            return Err(format!("name {:?} is not a plain folder name", self.name));
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,85 @@
+//! Evaluation of a trained avatar: PSNR/SSIM over a split of views (GA's protocol: clamped renders, mean of
+//! per-channel PSNRs, 3DGS SSIM, mean over the images of the split) and turntable renders for the figures.
+
+use burn::prelude::*;
+use glam::Vec3;
+use image::RgbImage;
+
+use super::config::EvalConfig;
+use super::model::Avatar;
+use super::plot::to_rgb8;
+use super::train::View;
+use crate::metrics::{mean_scores, score_image};
+use crate::splat::{render, Camera, RenderOptions};
+
+/// Mean scores of one split.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SplitScores {
+    /// Mean PSNR (dB, mean of per-channel PSNRs).
+    pub psnr: f64,
+    /// Mean SSIM (3DGS variant).
+    pub ssim: f64,
+    /// Number of images.
+    pub images: usize,
+}
+
+/// Renders every view of a split and scores it; `None` for an empty split.
+pub fn evaluate_views(
+    avatar: &Avatar,
+    views: &[View],
+    background: &Tensor<1>,
+    opts: &RenderOptions,
+) -> Option<SplitScores> {
+    let mut scores = Vec::with_capacity(views.len());
+    for view in views {
+        let g = avatar.pose_current(view.timestep);
+        let rgb = render(&g, &view.camera, background.clone(), opts, None).rgb;
+        let [h, w, c] = rgb.dims();
+        let a = rgb.try_into_vec_as::<f32>().expect("f32 image");
+        let b = view.image.try_to_vec_as::<f32>().expect("f32 image");
+        scores.push(score_image(&a, &b, h, w, c));
+    }
+    mean_scores(&scores).map(|m| SplitScores { psnr: m.psnr, ssim: m.ssim, images: scores.len() })
+}
+
+/// Turntable cameras around `centre`: `frames` azimuths from the front (+z) turning towards +x, level with the
+/// centre, looking at it with +y up.
+pub fn turntable_cameras(centre: Vec3, cfg: &EvalConfig) -> Vec<(f32, Camera)> {
+    let n = cfg.turntable_frames.max(1);
+    (0..n)
+        .map(|i| {
+            let azimuth = 360.0 * i as f32 / n as f32;
+            let a = azimuth.to_radians();
+            let eye = centre + cfg.turntable_distance * Vec3::new(a.sin(), 0.0, a.cos());
+            let r = cfg.turntable_resolution;
+            (azimuth, Camera::look_at(eye, centre, Vec3::Y, r, r, cfg.turntable_focal, cfg.turntable_focal))
+        })
+        .collect()
+}
+
+/// Mean world position of the avatar's Gaussians at `timestep` (the turntable centre).
+pub fn avatar_centre(avatar: &Avatar, timestep: usize) -> Vec3 {
+    let means = avatar.pose_current(timestep).means.mean_dim(0);
+    let v = means.try_into_vec_as::<f32>().expect("f32");
+    Vec3::new(v[0], v[1], v[2])
+}
+
+/// Turntable frames of the avatar at `timestep`, with their azimuths in degrees.
+pub fn turntable(
+    avatar: &Avatar,
+    timestep: usize,
+    cfg: &EvalConfig,
+    background: &Tensor<1>,
+    opts: &RenderOptions,
+) -> Vec<(f32, RgbImage)> {
+    let g = avatar.pose_current(timestep);
+    let centre = avatar_centre(avatar, timestep);
+    turntable_cameras(centre, cfg)
+        .into_iter()
+        .map(|(az, cam)| {
+            let rgb = render(&g, &cam, background.clone(), opts, None).rgb;
+            let data = rgb.try_into_vec_as::<f32>().expect("f32 image");
+            (az, to_rgb8(&data, cam.width, cam.height))
+        })
+        .collect()
+}

@@ -1,0 +1,270 @@
+//! One `avatarback fit` run end to end: the run folder, the subject (made procedurally when no dataset is given),
+//! the configured stages in order, and the final outputs with a one-line summary.
+//!
+//! Run folder `<out>/<name>/`: `config.toml` (what ran), `run.json` (where the data came from, for `--resume`),
+//! `data/` (the procedural capture, when made), `<stage>/` (checkpoints, curve, `done.json` per stage), and the
+//! final avatar: `point_cloud.ply`, `avatar.safetensors`, `metrics.json`, `turntable/az_XXX.png`, `turntable.png`
+//! (contact sheet) and `training_curve.png`. Every file is written atomically, so a run killed at any moment can be
+//! resumed with `--resume <out>/<name>`.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::Context;
+use burn::prelude::*;
+
+use super::config::FitConfig;
+use super::evaluate::{evaluate_views, turntable, SplitScores};
+use super::export::{write_avatar, write_json, write_png, write_point_cloud};
+use super::model::Avatar;
+use super::plot::{contact_sheet, training_curve};
+use super::stages::{build_stage, validate_stages, StageContext, StageOutcome};
+use super::subject::{load_back_views, load_subject, Subject};
+use super::train::background_color;
+use crate::error::input_error;
+use crate::head::HeadModel;
+use crate::splat::RenderOptions;
+
+/// How to run `fit`.
+#[derive(Debug, Clone)]
+pub struct FitOptions {
+    /// Dataset folder; `None` makes the procedural subject under the run folder.
+    pub data: Option<PathBuf>,
+    /// The configuration (ignored when resuming: the run's own `config.toml` is used).
+    pub config: FitConfig,
+    /// Parent folder of run folders (`runs`).
+    pub out: PathBuf,
+    /// An existing run folder to continue.
+    pub resume: Option<PathBuf>,
+    /// Converted FLAME model for real datasets; `None` = the built-in procedural head.
+    pub head_model: Option<PathBuf>,
+    /// The compute device.
+    pub device: Device,
+    /// Show progress bars.
+    pub progress: bool,
+    /// Testing hook: stop after the checkpoint of this iteration, as if the process had been killed.
+    pub stop_at: Option<u64>,
+}
+
+/// Where a run's inputs came from, stored in `run.json` so `--resume` needs no other argument.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+struct RunRecord {
+    /// The dataset folder as given, or `None` for the run's own `data/`.
+    data: Option<PathBuf>,
+    /// The head model file, if not the procedural head.
+    head_model: Option<PathBuf>,
+}
+
+/// Scores written to `metrics.json`.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct Metrics {
+    /// PSNR convention (GA parity: mean of per-channel PSNRs, images clamped to [0,1]).
+    pub psnr_mode: String,
+    /// SSIM variant.
+    pub ssim_variant: String,
+    /// Novel-view validation (camera 8, training timesteps).
+    pub val: Option<SplitScores>,
+    /// Self-reenactment (held-out timesteps).
+    pub test: Option<SplitScores>,
+    /// Back views from `transforms_back.json` (never used in training), reported separately.
+    pub back: Option<SplitScores>,
+    /// Final number of Gaussians.
+    pub gaussians: usize,
+    /// Faces with at least one Gaussian.
+    pub faces_covered: usize,
+    /// Faces of the head model.
+    pub faces: usize,
+}
+
+/// What a finished (or interrupted) run reports.
+#[derive(Debug, Clone)]
+pub struct FitSummary {
+    /// The run folder.
+    pub run_dir: PathBuf,
+    /// Final metrics (`None` when interrupted).
+    pub metrics: Option<Metrics>,
+    /// Whether every stage completed.
+    pub completed: bool,
+    /// Seconds spent.
+    pub seconds: f64,
+    /// Warnings (skipped checkpoints, …).
+    pub warnings: Vec<String>,
+}
+
+impl FitSummary {
+    /// The one-line summary printed at the end.
+    pub fn line(&self) -> String {
+        let dir = self.run_dir.display();
+        match &self.metrics {
+            None => format!("interrupted after {:.0} s; continue with `avatarback fit --resume {dir}`", self.seconds),
+            Some(m) => {
+                let score = |s: &Option<SplitScores>| {
+                    s.map_or("n/a".to_string(), |s| format!("{:.2} dB / SSIM {:.4}", s.psnr, s.ssim))
+                };
+                format!(
+                    "done in {:.0} s: front val {}, test {}, back {}; {} gaussians -> {dir}/{{point_cloud.ply, metrics.json, turntable.png, training_curve.png}}",
+                    self.seconds,
+                    score(&m.val),
+                    score(&m.test),
+                    score(&m.back),
+                    m.gaussians
+                )
+            }
+        }
+    }
+}
+
+/// Runs (or resumes) a fit.
+pub fn fit(opts: &FitOptions) -> anyhow::Result<FitSummary> {
+    let start = Instant::now();
+    let (run_dir, config, record) = prepare_run(opts)?;
+    validate_stages(&config).map_err(|e| input_error("config", e))?;
+    let data_dir = match &record.data {
+        Some(d) => d.clone(),
+        None => ensure_capture(&run_dir, &config)?,
+    };
+    let head = match &record.head_model {
+        Some(p) => HeadModel::load_flame(p, &opts.device)?,
+        None => HeadModel::procedural(&opts.device),
+    };
+    let white = config.train.white_background;
+    let subject = load_subject(&data_dir, head, white)?;
+    let mut ctx = StageContext {
+        run_dir: &run_dir,
+        config: &config,
+        subject: &subject,
+        avatar: None,
+        history: None,
+        progress: opts.progress,
+        stop_at: opts.stop_at,
+        warnings: Vec::new(),
+    };
+    for name in &config.stages {
+        let mut stage = build_stage(name).map_err(|e| input_error("config", e))?;
+        if stage.run(&mut ctx)? == StageOutcome::Interrupted {
+            let warnings = std::mem::take(&mut ctx.warnings);
+            return Ok(FitSummary {
+                run_dir: run_dir.clone(),
+                metrics: None,
+                completed: false,
+                seconds: start.elapsed().as_secs_f64(),
+                warnings,
+            });
+        }
+    }
+    let avatar = ctx.avatar.take().context("the stages produced no avatar")?;
+    let (history, warnings) = (ctx.history.take(), std::mem::take(&mut ctx.warnings));
+    let metrics = export_outputs(&run_dir, &config, &subject, &avatar, &data_dir, history.as_ref())?;
+    Ok(FitSummary {
+        run_dir,
+        metrics: Some(metrics),
+        completed: true,
+        seconds: start.elapsed().as_secs_f64(),
+        warnings,
+    })
+}
+
+/// The run folder, its config and its record: new (first free `<out>/<name>[-k]`) or resumed.
+fn prepare_run(opts: &FitOptions) -> anyhow::Result<(PathBuf, FitConfig, RunRecord)> {
+    if let Some(dir) = &opts.resume {
+        let cfg_path = dir.join("config.toml");
+        let text = std::fs::read_to_string(&cfg_path)
+            .map_err(|e| input_error(&cfg_path, format!("not a run folder (cannot read config.toml: {e})")))?;
+        let config = FitConfig::from_toml(&text).map_err(|e| input_error(&cfg_path, e))?;
+        let rec_path = dir.join("run.json");
+        let rec_text = std::fs::read_to_string(&rec_path).map_err(|e| input_error(&rec_path, e.to_string()))?;
+        let record: RunRecord = serde_json::from_str(&rec_text).map_err(|e| input_error(&rec_path, e.to_string()))?;
+        return Ok((dir.clone(), config, record));
+    }
+    opts.config.validate().map_err(|e| input_error("config", e))?;
+    if let Some(d) = &opts.data {
+        if !d.join("transforms_train.json").is_file() {
+            return Err(input_error(d, "not a dataset folder (no transforms_train.json)"));
+        }
+    }
+    let run_dir = free_run_dir(&opts.out, &opts.config.name);
+    std::fs::create_dir_all(&run_dir).with_context(|| format!("creating {}", run_dir.display()))?;
+    let record = RunRecord { data: opts.data.clone(), head_model: opts.head_model.clone() };
+    let mut config = opts.config.clone();
+    config.name = run_dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or(config.name);
+    super::checkpoint::write_atomically(&run_dir.join("config.toml"), config.to_toml().as_bytes())?;
+    write_json(&run_dir.join("run.json"), &record)?;
+    Ok((run_dir, config, record))
+}
+
+/// `<out>/<name>`, or `<out>/<name>-2`, `-3`, … when taken.
+fn free_run_dir(out: &Path, name: &str) -> PathBuf {
+    let first = out.join(name);
+    if !first.exists() {
+        return first;
+    }
+    (2..).map(|k| out.join(format!("{name}-{k}"))).find(|p| !p.exists()).expect("some free name")
+}
+
+/// The procedural capture under `<run>/data`, made once (into a temporary folder renamed when complete).
+fn ensure_capture(run_dir: &Path, config: &FitConfig) -> anyhow::Result<PathBuf> {
+    let data = run_dir.join("data");
+    if data.join("transforms_train.json").is_file() {
+        return Ok(data);
+    }
+    let tmp = run_dir.join("data.partial");
+    if tmp.exists() {
+        std::fs::remove_dir_all(&tmp).with_context(|| format!("removing {}", tmp.display()))?;
+    }
+    crate::data::capture::make_procedural_subject(&config.capture, &tmp)?;
+    std::fs::rename(&tmp, &data).with_context(|| format!("moving the capture to {}", data.display()))?;
+    Ok(data)
+}
+
+/// Metrics, PLY, avatar, turntable and curve of the final avatar.
+fn export_outputs(
+    run_dir: &Path,
+    config: &FitConfig,
+    subject: &Subject,
+    avatar: &Avatar,
+    data_dir: &Path,
+    history: Option<&(Vec<super::train::CurvePoint>, Vec<super::train::EvalPoint>, u64)>,
+) -> anyhow::Result<Metrics> {
+    let device = avatar.head.device().clone();
+    let white = config.train.white_background;
+    let background = Tensor::<1>::from_floats(background_color(white), &device);
+    let opts = RenderOptions {
+        near: config.render.near,
+        far: config.render.far,
+        sh_degree: config.train.sh_degree.min(final_sh_degree(config)),
+        ..RenderOptions::default()
+    };
+    // Back views are read only now, after all training.
+    let back = load_back_views(data_dir, &device, white)?;
+    let metrics = Metrics {
+        psnr_mode: "mean_of_channels".into(),
+        ssim_variant: "3dgs (11x11 gaussian, sigma 1.5, zero padding)".into(),
+        val: evaluate_views(avatar, &subject.val, &background, &opts),
+        test: evaluate_views(avatar, &subject.test, &background, &opts),
+        back: evaluate_views(avatar, &back, &background, &opts),
+        gaussians: avatar.len(),
+        faces_covered: super::export::faces_covered(avatar),
+        faces: avatar.head.num_faces(),
+    };
+    write_json(&run_dir.join("metrics.json"), &metrics)?;
+    let timestep = subject.train.first().map_or(0, |v| v.timestep);
+    write_point_cloud(&run_dir.join("point_cloud.ply"), avatar, timestep)?;
+    write_avatar(&run_dir.join("avatar.safetensors"), avatar)?;
+    let frames = turntable(avatar, timestep, &config.eval, &background, &opts);
+    let tt_dir = run_dir.join("turntable");
+    std::fs::create_dir_all(&tt_dir)?;
+    for (az, img) in &frames {
+        write_png(&tt_dir.join(format!("az_{:03}.png", az.round() as u32)), img)?;
+    }
+    let images: Vec<image::RgbImage> = frames.into_iter().map(|(_, i)| i).collect();
+    write_png(&run_dir.join("turntable.png"), &contact_sheet(&images, 6))?;
+    if let Some((curve, evals, iterations)) = history {
+        write_png(&run_dir.join("training_curve.png"), &training_curve(curve, evals, *iterations))?;
+    }
+    Ok(metrics)
+}
+
+/// The SH degree active at the end of training.
+fn final_sh_degree(config: &FitConfig) -> u32 {
+    super::schedule::sh_degree_at(config.train.iterations, config.train.sh_increase_interval, config.train.sh_degree)
+}

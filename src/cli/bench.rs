@@ -1,0 +1,89 @@
+//! `avatarback bench`: speed and memory benchmarks that print their figures (never timed tests).
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+
+use crate::device::{self, Backend};
+use crate::splat::{bench, ply};
+
+#[derive(Debug, clap::Subcommand)]
+pub enum BenchCommand {
+    /// Splat renderer: forward and forward+backward at 802×550 on head-like scenes.
+    Render(RenderArgs),
+}
+
+#[derive(Debug, clap::Args)]
+pub struct RenderArgs {
+    /// Scene sizes to generate (seeded head-like layout), e.g. 10k,100k,1m.
+    #[arg(long, value_delimiter = ',', default_value = "10k,100k,1m")]
+    pub sizes: Vec<String>,
+    /// Render these PLY files instead of generated scenes.
+    #[arg(long)]
+    pub ply: Vec<PathBuf>,
+    /// Backends to run.
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "cpu")]
+    pub device: Vec<Backend>,
+    /// Timed runs per case (median reported), after one warm-up.
+    #[arg(long, default_value_t = 5)]
+    pub runs: usize,
+    /// Also write the results as JSON here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+}
+
+fn parse_size(s: &str) -> Result<usize> {
+    let t = s.trim().to_lowercase();
+    let (num, mul) = if let Some(n) = t.strip_suffix('k') {
+        (n, 1_000)
+    } else if let Some(n) = t.strip_suffix('m') {
+        (n, 1_000_000)
+    } else {
+        (t.as_str(), 1)
+    };
+    let v: f64 = num.parse().map_err(|_| crate::error::input_error("--sizes", format!("`{s}` is not a size")))?;
+    Ok((v * mul as f64) as usize)
+}
+
+pub fn run(cmd: BenchCommand) -> Result<()> {
+    match cmd {
+        BenchCommand::Render(args) => run_render(args),
+    }
+}
+
+fn run_render(args: RenderArgs) -> Result<()> {
+    let mut scenes = Vec::new();
+    if args.ply.is_empty() {
+        for s in &args.sizes {
+            let n = parse_size(s)?;
+            scenes.push((format!("head_{s}"), bench::head_scene(n, 0)));
+        }
+    } else {
+        for p in &args.ply {
+            scenes.push((p.display().to_string(), ply::read_ply(p)?));
+        }
+    }
+    println!("{:<24} {:>8} {:>10} {:>12} {:>14} {:>10} {:>14}", "scene", "device", "N", "fwd ms", "fwd+bwd ms", "peak MB", "Geval/s");
+    let mut results = Vec::new();
+    for backend in &args.device {
+        let dev = device::open(*backend)?;
+        for (name, cloud) in &scenes {
+            let r = bench::run_case(cloud, &dev, &backend.to_string(), args.runs.max(1));
+            println!(
+                "{:<24} {:>8} {:>10} {:>12.1} {:>14.1} {:>10.0} {:>14.3}",
+                name,
+                r.device,
+                r.gaussians,
+                r.forward_ms,
+                r.forward_backward_ms,
+                r.peak_rss_mb,
+                r.evaluations_per_s / 1e9
+            );
+            results.push(r);
+        }
+    }
+    if let Some(path) = &args.json {
+        std::fs::write(path, serde_json::to_string_pretty(&results)?)?;
+    }
+    Ok(())
+}

@@ -1,0 +1,65 @@
+//! `avatarback fit`: the main job. Reconstructs a GaussianAvatars-style avatar through the configured stages.
+//!
+//! With no arguments it runs the embedded demo: makes the procedural subject, trains on its frontal views and
+//! writes `runs/<name>/` (config, checkpoints, PLY, avatar, metrics, turntable, training curve). `--resume
+//! runs/<name>` continues a run from its newest intact checkpoint with the run's own config and data.
+
+use std::path::PathBuf;
+
+use crate::avatar::{fit, FitConfig, FitOptions};
+use crate::device::{open, Backend};
+use crate::error::input_error;
+
+/// Arguments of `avatarback fit`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Dataset folder (VHAP/GaussianAvatars layout); default: make the procedural subject.
+    #[arg(long)]
+    pub data: Option<PathBuf>,
+    /// Config TOML (default: the embedded configs/demo.toml).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Compute backend.
+    #[arg(long, value_enum, default_value_t = Backend::Cpu)]
+    pub device: Backend,
+    /// Folder that receives run folders.
+    #[arg(long, default_value = "runs")]
+    pub out: PathBuf,
+    /// Continue the run in this folder (e.g. runs/demo) from its newest intact checkpoint.
+    #[arg(long, conflicts_with_all = ["data", "config"])]
+    pub resume: Option<PathBuf>,
+    /// Converted FLAME model (scripts/convert_flame.py) for real datasets; default: the built-in head.
+    #[arg(long)]
+    pub head_model: Option<PathBuf>,
+    /// Hide the progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// Runs `fit` and prints the summary line.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let config = match &args.config {
+        None => FitConfig::demo(),
+        Some(path) => {
+            let text = std::fs::read_to_string(path).map_err(|e| input_error(path, format!("cannot read: {e}")))?;
+            FitConfig::from_toml(&text).map_err(|e| input_error(path, e))?
+        }
+    };
+    let device = open(args.device)?;
+    let opts = FitOptions {
+        data: args.data,
+        config,
+        out: args.out,
+        resume: args.resume,
+        head_model: args.head_model,
+        device,
+        progress: !args.quiet,
+        stop_at: None,
+    };
+    let summary = fit(&opts)?;
+    for w in &summary.warnings {
+        eprintln!("warning: {w}");
+    }
+    println!("{}", summary.line());
+    Ok(())
+}

@@ -1,0 +1,43 @@
+//! The command line: one subcommand per file, each with its own `Args` and `run`.
+
+use clap::{Parser, Subcommand};
+
+pub mod bench;
+pub mod capture;
+pub mod fit;
+pub mod generate;
+pub mod render;
+
+/// Complete 3D Gaussian head avatars from front-view captures (AvatarBack).
+#[derive(Debug, Parser)]
+#[command(name = "avatarback", version, about, long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Reconstruct a GaussianAvatars-style avatar (the main job; no arguments = the embedded demo).
+    Fit(fit::Args),
+    /// Draw a head from the PanoHead prior and render it around the yaw circle (PNGs + contact sheet).
+    Generate(generate::Args),
+    /// Make a procedural subject: a GaussianAvatars-layout dataset with held-out back views.
+    Capture(capture::Args),
+    /// Render a 3DGS PLY from one camera to PNG (and raw safetensors).
+    Render(render::Args),
+    /// Benchmarks (renderer speed and memory).
+    #[command(subcommand)]
+    Bench(bench::BenchCommand),
+}
+
+/// Runs the parsed command.
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Fit(args) => fit::run(args),
+        Command::Generate(args) => generate::run(args),
+        Command::Capture(args) => capture::run(args),
+        Command::Render(args) => render::run(args),
+        Command::Bench(cmd) => bench::run(cmd),
+    }
+}

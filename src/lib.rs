@@ -1,0 +1,21 @@
+//! avatarback: complete 3D Gaussian head avatars from front-view captures.
+//!
+//! A GaussianAvatars-style avatar (3D Gaussians bound to the triangles of a FLAME-layout head mesh) is reconstructed
+//! from multi-view frontal video; a PanoHead-style tri-plane generator, inverted on the subject, supplies pseudo back
+//! views; an adaptive spatial alignment ties the two frames together. Everything is written against burn's
+//! run-time-dispatched `Tensor<D>`, so the same code runs on the CPU (burn-flex, burn-ndarray) and on wgpu with our
+//! own WGSL kernels, inside one autodiff graph.
+//!
+//! Modules follow the architecture: [`splat`] renders Gaussians, [`head`] is the parametric head model, [`avatar`]
+//! binds and trains Gaussians on it, [`prior`] is the tri-plane generator, [`data`] reads and writes datasets and
+//! files, [`metrics`] scores images, [`cli`] is the command line.
+
+pub mod avatar;
+pub mod cli;
+pub mod data;
+pub mod device;
+pub mod error;
+pub mod head;
+pub mod metrics;
+pub mod prior;
+pub mod splat;

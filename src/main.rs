@@ -1,0 +1,11 @@
+//! The `avatarback` binary: parses the command line and maps errors to exit codes (2 for bad input, 1 otherwise).
+
+use clap::Parser;
+
+fn main() {
+    let cli = avatarback::cli::Cli::parse();
+    if let Err(err) = avatarback::cli::run(cli) {
+        eprintln!("error: {err:#}");
+        std::process::exit(avatarback::error::exit_code(&err));
+    }
+}

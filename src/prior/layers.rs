@@ -1,0 +1,240 @@
+//! StyleGAN2's building blocks: equalised-learning-rate linear layers, modulated convolution with demodulation,
+//! noise inputs, ToRGB, and the [1,3,3,1] FIR resampling used for up-sampling.
+//!
+//! Weights are kept exactly as PanoHead stores them (PyTorch [out, in] layout, without the equalised-lr gains); the
+//! gains are applied at run time, so a loaded `state_dict` and the optimised parameters stay interchangeable.
+//! Modulation is applied to the activations (scale inputs by the style, convolve with the shared weight, scale outputs
+//! by the demodulation coefficients), which equals the per-sample modulated weight of the paper and batches well.
+//! Up-sampling by 2 is a stride-2 transposed convolution followed by the 4×4 FIR filter with gain 4, the same
+//! decomposition StyleGAN2's `conv2d_resample` uses; the image path's `upsample2d` is one grouped transposed
+//! convolution with the filter.
+
+use burn::module::Param;
+use burn::prelude::*;
+use burn::tensor::activation::leaky_relu;
+use burn::tensor::module::{conv2d, conv_transpose2d};
+use burn::tensor::ops::{ConvOptions, ConvTransposeOptions};
+use burn::tensor::{Distribution, TensorData};
+
+use super::config::NoiseMode;
+use super::weights::WeightMap;
+use anyhow::Result;
+
+const SQRT_2: f32 = std::f32::consts::SQRT_2;
+
+/// Builds tensors on one device from a [`WeightMap`], under a name prefix.
+pub struct Loader<'a> {
+    pub weights: &'a WeightMap,
+    pub device: &'a Device,
+}
+
+impl<'a> Loader<'a> {
+    /// The tensor `name` reshaped to rank `D`.
+    pub fn tensor<const D: usize>(&self, name: &str) -> Result<Tensor<D>> {
+        let t = self.weights.get(name)?;
+        let mut shape: Vec<usize> = t.shape.clone();
+        while shape.len() < D {
+            shape.insert(0, 1);
+        }
+        anyhow::ensure!(shape.len() == D, "tensor {name}: rank {} where {D} is needed", t.shape.len());
+        Ok(Tensor::from_data(TensorData::new(t.data.clone(), shape), self.device))
+    }
+
+    /// A learnable parameter.
+    pub fn param<const D: usize>(&self, name: &str) -> Result<Param<Tensor<D>>> {
+        Ok(Param::from_tensor(self.tensor::<D>(name)?))
+    }
+}
+
+/// StyleGAN2's `FullyConnectedLayer`: y = act(x·(W·lr_mul/√in)ᵀ + b·lr_mul), act = linear or lrelu(0.2)·√2.
+#[derive(Module, Debug)]
+pub struct EqLinear {
+    pub weight: Param<Tensor<2>>,
+    pub bias: Param<Tensor<1>>,
+    pub weight_gain: f32,
+    pub bias_gain: f32,
+    pub lrelu: bool,
+}
+
+impl EqLinear {
+    /// Loads `{prefix}.weight` [out, in] and `{prefix}.bias` [out].
+    pub fn load(l: &Loader, prefix: &str, lr_mul: f32, lrelu: bool) -> Result<Self> {
+        let weight = l.param::<2>(&format!("{prefix}.weight"))?;
+        let fan_in = weight.val().dims()[1];
+        Ok(Self {
+            weight,
+            bias: l.param(&format!("{prefix}.bias"))?,
+            weight_gain: lr_mul / (fan_in as f32).sqrt(),
+            bias_gain: lr_mul,
+            lrelu,
+        })
+    }
+
+    /// Applies the layer to x [N, in] → [N, out].
+    pub fn forward(&self, x: Tensor<2>) -> Tensor<2> {
+        let w = self.weight.val().mul_scalar(self.weight_gain).transpose();
+        let b = self.bias.val().mul_scalar(self.bias_gain).unsqueeze_dim::<2>(0);
+        let y = x.matmul(w) + b;
+        if self.lrelu {
+            leaky_relu(y, 0.2).mul_scalar(SQRT_2)
+        } else {
+            y
+        }
+    }
+}
+
+/// StyleGAN2's `SynthesisLayer`: modulated 3×3 convolution (optionally up-sampling ×2), demodulation, noise, bias,
+/// lrelu·√2 and an optional clamp.
+#[derive(Module, Debug)]
+pub struct SynthesisLayer {
+    pub affine: EqLinear,
+    pub weight: Param<Tensor<4>>,
+    pub bias: Param<Tensor<1>>,
+    pub noise_strength: Param<Tensor<1>>,
+    pub noise_const: Tensor<2>,
+    pub resample_filter: Tensor<2>,
+    pub up: bool,
+    pub conv_clamp: Option<f32>,
+}
+
+impl SynthesisLayer {
+    /// Loads the layer stored under `prefix`.
+    pub fn load(l: &Loader, prefix: &str, up: bool, conv_clamp: Option<f32>) -> Result<Self> {
+        Ok(Self {
+            affine: EqLinear::load(l, &format!("{prefix}.affine"), 1.0, false)?,
+            weight: l.param(&format!("{prefix}.weight"))?,
+            bias: l.param(&format!("{prefix}.bias"))?,
+            noise_strength: l.param(&format!("{prefix}.noise_strength"))?,
+            noise_const: l.tensor(&format!("{prefix}.noise_const"))?,
+            resample_filter: l.tensor(&format!("{prefix}.resample_filter"))?,
+            up,
+            conv_clamp,
+        })
+    }
+
+    /// x [N, C_in, H, W], w [N, w_dim] → [N, C_out, H', W'] (H' = 2H when up-sampling).
+    pub fn forward(&self, x: Tensor<4>, w: Tensor<2>, noise: NoiseMode) -> Tensor<4> {
+        let styles = self.affine.forward(w);
+        let weight = self.weight.val();
+        let dcoefs = demodulation_coefficients(&weight, &styles);
+        let x = modulate_inputs(x, &styles);
+        let x = if self.up {
+            conv_up2(x, weight, &self.resample_filter)
+        } else {
+            conv_same(x, weight)
+        };
+        let [n, c, h, wd] = x.dims();
+        let x = x * dcoefs.reshape([n, c, 1, 1]);
+        let x = self.add_noise(x, noise, [n, h, wd]);
+        let x = x + self.bias.val().reshape([1, c, 1, 1]);
+        clamp_opt(leaky_relu(x, 0.2).mul_scalar(SQRT_2), self.conv_clamp)
+    }
+
+    fn add_noise(&self, x: Tensor<4>, mode: NoiseMode, [n, h, w]: [usize; 3]) -> Tensor<4> {
+        let strength = self.noise_strength.val().reshape([1, 1, 1, 1]);
+        match mode {
+            NoiseMode::None => x,
+            NoiseMode::Const => x + self.noise_const.clone().reshape([1, 1, h, w]) * strength,
+            NoiseMode::Random => {
+                let noise = Tensor::<4>::random([n, 1, h, w], Distribution::Normal(0.0, 1.0), &x.device());
+                x + noise * strength
+            }
+        }
+    }
+}
+
+/// StyleGAN2's `ToRGBLayer`: 1×1 modulated convolution without demodulation, bias, optional clamp.
+#[derive(Module, Debug)]
+pub struct ToRgb {
+    pub affine: EqLinear,
+    pub weight: Param<Tensor<4>>,
+    pub bias: Param<Tensor<1>>,
+    pub weight_gain: f32,
+    pub conv_clamp: Option<f32>,
+}
+
+impl ToRgb {
+    /// Loads the layer stored under `prefix`.
+    pub fn load(l: &Loader, prefix: &str, conv_clamp: Option<f32>) -> Result<Self> {
+        let weight = l.param::<4>(&format!("{prefix}.weight"))?;
+        let [_, cin, kh, kw] = weight.val().dims();
+        Ok(Self {
+            affine: EqLinear::load(l, &format!("{prefix}.affine"), 1.0, false)?,
+            weight,
+            bias: l.param(&format!("{prefix}.bias"))?,
+            weight_gain: 1.0 / ((cin * kh * kw) as f32).sqrt(),
+            conv_clamp,
+        })
+    }
+
+    /// x [N, C_in, H, W], w [N, w_dim] → [N, C_out, H, W].
+    pub fn forward(&self, x: Tensor<4>, w: Tensor<2>) -> Tensor<4> {
+        let styles = self.affine.forward(w).mul_scalar(self.weight_gain);
+        let x = conv_same(modulate_inputs(x, &styles), self.weight.val());
+        let c = x.dims()[1];
+        clamp_opt(x + self.bias.val().reshape([1, c, 1, 1]), self.conv_clamp)
+    }
+}
+
+/// d[n,o] = 1/√(Σ_{i,k} (W[o,i,k]·s[n,i])² + 1e-8), computed as (s²)·(Σ_k W²)ᵀ.
+pub fn demodulation_coefficients(weight: &Tensor<4>, styles: &Tensor<2>) -> Tensor<2> {
+    let [o, i, _, _] = weight.dims();
+    let wsq = weight.clone().square().sum_dims(&[2, 3]).reshape([o, i]);
+    styles.clone().square().matmul(wsq.transpose()).add_scalar(1e-8).sqrt().recip()
+}
+
+/// x·s broadcast over the spatial dimensions: x [N,C,H,W], s [N,C].
+pub fn modulate_inputs(x: Tensor<4>, styles: &Tensor<2>) -> Tensor<4> {
+    let [n, c] = styles.dims();
+    x * styles.clone().reshape([n, c, 1, 1])
+}
+
+/// Cross-correlation with "same" zero padding (odd kernels).
+pub fn conv_same(x: Tensor<4>, weight: Tensor<4>) -> Tensor<4> {
+    let k = weight.dims()[2];
+    conv2d(x, weight, None, ConvOptions::new([1, 1], [k / 2, k / 2], [1, 1], 1))
+}
+
+/// StyleGAN2's conv with up = 2 (3×3 kernel): transposed conv stride 2, then the FIR filter (gain 4) padded by 1.
+pub fn conv_up2(x: Tensor<4>, weight: Tensor<4>, filter: &Tensor<2>) -> Tensor<4> {
+    let k = weight.dims()[2];
+    let y = conv_transpose2d(x, weight.swap_dims(0, 1), None, ConvTransposeOptions::new([2, 2], [0, 0], [0, 0], [1, 1], 1));
+    // The transposed output is 2H + k − 2; the 4-tap FIR with padding p gives 2H + k − 5 + 2p = 2H.
+    fir_filter(y, filter, (5 - k) / 2)
+}
+
+/// Depthwise true convolution with `filter` × 4 and symmetric zero padding `pad` (StyleGAN2 `upfirdn2d`, up = 1).
+pub fn fir_filter(x: Tensor<4>, filter: &Tensor<2>, pad: usize) -> Tensor<4> {
+    let c = x.dims()[1];
+    let [fh, fw] = filter.dims();
+    let f = filter.clone().flip([0, 1]).mul_scalar(4.0).reshape([1, 1, fh, fw]).repeat_dim(0, c);
+    conv2d(x, f, None, ConvOptions::new([1, 1], [pad, pad], [1, 1], c))
+}
+
+/// StyleGAN2's `upsample2d` (×2, filter gain 4): zero insertion, padding (2,1), FIR — one grouped transposed conv.
+pub fn upsample2d(x: Tensor<4>, filter: &Tensor<2>) -> Tensor<4> {
+    let c = x.dims()[1];
+    let [fh, fw] = filter.dims();
+    let f = filter.clone().mul_scalar(4.0).reshape([1, 1, fh, fw]).repeat_dim(0, c);
+    conv_transpose2d(x, f, None, ConvTransposeOptions::new([2, 2], [1, 1], [0, 0], [1, 1], c))
+}
+
+/// Clamps to ±c when a clamp is set.
+pub fn clamp_opt(x: Tensor<4>, clamp: Option<f32>) -> Tensor<4> {
+    match clamp {
+        Some(c) => x.clamp(-c, c),
+        None => x,
+    }
+}
+
+/// Numerically stable softplus log(1 + eˣ) (PyTorch's threshold 20 is within f32 rounding of this).
+pub fn softplus<const D: usize>(x: Tensor<D>) -> Tensor<D> {
+    let relu = x.clone().clamp_min(0.0);
+    relu + x.abs().neg().exp().log1p()
+}
+
+/// x / √(mean(x², dim 1) + 1e-8) for x [N, F].
+pub fn normalize_2nd_moment(x: Tensor<2>) -> Tensor<2> {
+    let ms = x.clone().square().mean_dim(1).add_scalar(1e-8).sqrt().recip();
+    x * ms
+}

@@ -1,0 +1,31 @@
+//! The PanoHead-style tri-plane generator (the 3D-aware GAN prior that supplies AvatarBack's pseudo back views).
+//!
+//! A faithful port of PanoHead's `TriPlaneGenerator` as burn modules that loads PanoHead's own weights by their
+//! `state_dict` names: the mapping network with camera conditioning and truncation ([`mapping`]), the StyleGAN2
+//! "skip" backbone that writes a 3 × 32 × 3 tri-grid ([`synthesis`], [`layers`]), our differentiable tri-grid sampler
+//! ([`trigrid`]), the OSG decoder ([`decoder`]), the importance renderer in a stochastic and a deterministic mode
+//! ([`renderer`]), the background network ([`background`]), the raw ToRGB and the super-resolution stage
+//! ([`superres`]). [`generator::Generator`] ties them into PanoHead's `mapping` / `synthesis`; [`weights`] reads and
+//! validates the safetensors file, [`camera`] holds PanoHead's camera conventions. Everything runs on the CPU
+//! backends and on wgpu inside one autodiff graph, so inversion can optimise w and all weights together.
+
+pub mod background;
+pub mod bench;
+pub mod camera;
+pub mod config;
+pub mod decoder;
+pub mod generator;
+pub mod layers;
+pub mod mapping;
+pub mod optim;
+pub mod renderer;
+pub mod resize;
+pub mod superres;
+pub mod synthesis;
+pub mod trigrid;
+mod trigrid_gpu;
+pub mod weights;
+
+pub use config::{NoiseMode, RenderSettings, Sampling};
+pub use generator::{Generator, SynthesisOptions, SynthesisOutput};
+pub use weights::{Architecture, WeightMap};

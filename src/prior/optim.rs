@@ -1,0 +1,92 @@
+//! A minimal Adam optimiser over every parameter of a burn module (and free tensors such as w), for PTI steps.
+//!
+//! burn's `optim` feature is not enabled in this crate, so Adam is implemented here with a [`ModuleMapper`]: for each
+//! parameter with a gradient, m ← β₁m + (1 − β₁)g, v ← β₂v + (1 − β₂)g², x ← x − lr·m̂/(√v̂ + ε) on the inner
+//! (non-autodiff) tensors, then the parameter is lifted back with gradients required, as burn's own optimisers do.
+
+use std::collections::HashMap;
+
+use burn::module::{Module, ModuleMapper, Param, ParamId};
+use burn::prelude::*;
+use burn::tensor::Gradients;
+
+/// Adam state for a set of parameters (keyed by parameter id) and free tensors (keyed by a name).
+#[derive(Debug)]
+pub struct Adam {
+    pub beta1: f32,
+    pub beta2: f32,
+    pub eps: f32,
+    step: i32,
+    moments: HashMap<String, (Tensor<1>, Tensor<1>)>,
+}
+
+impl Default for Adam {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Adam {
+    /// Adam with PanoHead's PTI betas (0.9, 0.999) and ε = 1e−8.
+    pub fn new() -> Self {
+        Self { beta1: 0.9, beta2: 0.999, eps: 1e-8, step: 0, moments: HashMap::new() }
+    }
+
+    /// Counts one optimisation step (call once per step, before the updates of that step).
+    pub fn begin_step(&mut self) {
+        self.step += 1;
+    }
+
+    /// Updates every parameter of `module` that has a gradient in `grads`.
+    pub fn step_module<M: Module>(&mut self, module: M, grads: &Gradients, lr: f32) -> M {
+        let mut mapper = AdamMapper { adam: self, grads, lr };
+        module.map(&mut mapper)
+    }
+
+    /// Updates a free tensor (e.g. w) registered under `name`; returns it detached with gradients required.
+    pub fn step_tensor<const D: usize>(&mut self, name: &str, x: Tensor<D>, grads: &Gradients, lr: f32) -> Tensor<D> {
+        match x.grad(grads) {
+            Some(g) => {
+                let updated = self.update(name.to_string(), x.inner(), g, lr);
+                Tensor::from_inner(updated).require_grad()
+            }
+            None => x,
+        }
+    }
+
+    fn update<const D: usize>(&mut self, key: String, x: Tensor<D>, g: Tensor<D>, lr: f32) -> Tensor<D> {
+        let shape = x.dims();
+        let n: usize = shape.iter().product();
+        let g1: Tensor<1> = g.reshape([n]);
+        let (m, v) = match self.moments.remove(&key) {
+            Some((m, v)) => (m, v),
+            None => (g1.zeros_like(), g1.zeros_like()),
+        };
+        let m = m.mul_scalar(self.beta1) + g1.clone().mul_scalar(1.0 - self.beta1);
+        let v = v.mul_scalar(self.beta2) + g1.square().mul_scalar(1.0 - self.beta2);
+        let t = self.step.max(1);
+        let bc1 = 1.0 - self.beta1.powi(t);
+        let bc2 = 1.0 - self.beta2.powi(t);
+        let update = m.clone().div_scalar(bc1) / v.clone().div_scalar(bc2).sqrt().add_scalar(self.eps);
+        self.moments.insert(key, (m, v));
+        x - update.mul_scalar(lr).reshape(shape)
+    }
+}
+
+struct AdamMapper<'a> {
+    adam: &'a mut Adam,
+    grads: &'a Gradients,
+    lr: f32,
+}
+
+impl ModuleMapper for AdamMapper<'_> {
+    fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        let id: ParamId = param.id;
+        let Some(g) = param.val().grad(self.grads) else { return param };
+        let (adam, lr) = (&mut *self.adam, self.lr);
+        param.map(|x| {
+            let updated = adam.update(format!("param:{}", id.val()), x.inner(), g, lr);
+            Tensor::from_inner(updated).require_grad()
+        })
+    }
+}

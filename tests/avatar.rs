@@ -1,0 +1,238 @@
+//! The avatar end to end: binding geometry, densification bookkeeping, training on a tiny procedural capture,
+//! and exact resume (in-process and through `fit` with a corrupted newest checkpoint).
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use avatarback::avatar::binding::{face_frames, world_pose};
+use avatarback::avatar::checkpoint::{load_latest, write_checkpoint};
+use avatarback::avatar::densify::face_counts;
+use avatarback::avatar::model::GAUSSIAN_GROUPS;
+use avatarback::avatar::subject::{load_subject, Subject};
+use avatarback::avatar::terms::build_terms;
+use avatarback::avatar::{fit, Avatar, FitConfig, FitOptions, Trainer};
+use avatarback::data::capture::{make_procedural_subject, CaptureConfig};
+use avatarback::head::HeadModel;
+use burn::prelude::*;
+use glam::{Mat3, Quat, Vec3};
+
+fn rows(t: Tensor<2>, cols: usize) -> Vec<Vec<f32>> {
+    t.try_into_vec_as::<f32>().unwrap().chunks(cols).map(|c| c.to_vec()).collect()
+}
+
+fn table(data: &[f32], cols: usize, device: &Device) -> Tensor<2> {
+    Tensor::from_data(TensorData::new(data.to_vec(), [data.len() / cols, cols]), device)
+}
+
+/// Posed Gaussians follow their faces: moving the mesh by x ↦ s·R·x + t moves every bound Gaussian's mean the
+/// same way, multiplies its scale by s and composes its rotation with R.
+#[test]
+fn posed_gaussians_follow_their_faces_under_rotation_and_scaling() {
+    let device = Device::flex();
+    let verts = [[0.0, 0.0, 0.0], [0.02, 0.001, 0.0], [0.003, 0.017, 0.002], [0.01, 0.01, 0.03]];
+    let faces = Tensor::<1, Int>::from_ints([0, 1, 2, 0, 3, 1, 1, 3, 2], &device);
+    let binding = Tensor::<1, Int>::from_ints([0, 1, 2, 2, 0], &device);
+    let local_means =
+        table(&[0.1, -0.2, 0.3, 0.0, 0.0, 0.0, -0.5, 0.4, 0.2, 0.3, 0.3, -0.1, 1.0, 0.0, 0.0], 3, &device);
+    let local_quats = table(
+        &[1.0, 0.0, 0.0, 0.0, 0.9, 0.1, -0.2, 0.3, 0.5, 0.5, 0.5, 0.5, 0.2, 0.0, 1.0, 0.0, 0.7, -0.7, 0.1, 0.0],
+        4,
+        &device,
+    );
+    let local_scales =
+        table(&[0.0, -1.0, 0.5, -2.0, -2.0, -2.0, 0.1, 0.2, 0.3, 0.0, 0.0, 0.0, -0.3, 0.4, -0.5], 3, &device);
+    let pose = |v: &[[f32; 3]]| {
+        let flat: Vec<f32> = v.iter().flatten().copied().collect();
+        let frames = face_frames(table(&flat, 3, &device), faces.clone());
+        world_pose(&frames, binding.clone(), local_means.clone(), local_quats.clone(), local_scales.clone())
+    };
+    let before = pose(&verts);
+    let (s, rot, t) =
+        (2.5f32, Quat::from_axis_angle(Vec3::new(0.3, -1.0, 0.4).normalize(), 1.9), Vec3::new(0.1, -0.3, 0.7));
+    let moved: Vec<[f32; 3]> = verts.iter().map(|v| (s * (rot * Vec3::from(*v)) + t).to_array()).collect();
+    let after = pose(&moved);
+
+    let (m0, m1) = (rows(before.means, 3), rows(after.means, 3));
+    let (q0, q1) = (rows(before.quats, 4), rows(after.quats, 4));
+    let (s0, s1) = (rows(before.log_scales, 3), rows(after.log_scales, 3));
+    for i in 0..5 {
+        let expect = s * (rot * Vec3::from_slice(&m0[i])) + t;
+        assert!((expect - Vec3::from_slice(&m1[i])).length() < 1e-5, "mean {i}: {expect:?} vs {:?}", m1[i]);
+        for a in 0..3 {
+            assert!((s1[i][a] - s0[i][a] - s.ln()).abs() < 1e-4, "scale {i}");
+        }
+        let qa = Quat::from_xyzw(q0[i][1], q0[i][2], q0[i][3], q0[i][0]).normalize();
+        let qb = Quat::from_xyzw(q1[i][1], q1[i][2], q1[i][3], q1[i][0]).normalize();
+        let expect = Mat3::from_quat(rot * qa);
+        let got = Mat3::from_quat(qb);
+        assert!(expect.abs_diff_eq(got, 1e-4), "rotation {i}: {expect:?} vs {got:?}");
+    }
+}
+
+/// A tiny procedural capture shared by the tests of this file (made once per process).
+fn tiny_capture() -> &'static Path {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let dir = std::env::temp_dir().join(format!("avatarback-test-capture-{}", std::process::id()));
+        let cfg =
+            CaptureConfig { scale: 0.12, timesteps: 3, test_timesteps: 1, back_views: 2, ..CaptureConfig::small(3) };
+        make_procedural_subject(&cfg, &dir).expect("capture");
+        dir
+    })
+}
+
+/// A short config for the tiny capture: densification, an opacity reset and the SH ramp all happen early.
+fn tiny_config(iterations: u64) -> FitConfig {
+    let mut cfg = FitConfig::demo();
+    let t = &mut cfg.train;
+    t.iterations = iterations;
+    t.position_lr_max_steps = iterations;
+    t.sh_increase_interval = 20;
+    t.densify_from_iter = 20;
+    t.densification_interval = 15;
+    t.densify_until_iter = iterations;
+    t.opacity_reset_interval = 40;
+    t.log_interval = 5;
+    cfg.checkpoint.interval = 10;
+    cfg.checkpoint.keep = 2;
+    cfg.eval.interval = 30;
+    cfg.eval.turntable_frames = 2;
+    cfg.eval.turntable_resolution = 24;
+    cfg.eval.turntable_focal = 80.0;
+    cfg
+}
+
+fn subject(device: &Device) -> Subject {
+    load_subject(tiny_capture(), HeadModel::procedural(device), true).expect("subject")
+}
+
+fn trainer(cfg: &FitConfig, subject: &Subject) -> Trainer {
+    let mut rng = Trainer::seeded_rng(cfg.seed);
+    let avatar = Avatar::new(subject.head.clone(), &subject.flame, cfg.train.sh_degree, &mut rng).unwrap();
+    Trainer::new(avatar, cfg, subject.train.clone(), build_terms(&cfg.extra_losses).unwrap(), rng).unwrap()
+}
+
+/// Densification keeps every group, the binding and the statistics the same length, never empties a face, and
+/// new Gaussians keep their parent's face.
+#[test]
+fn densification_keeps_bindings_consistent() {
+    let device = Device::flex();
+    let subject = subject(&device);
+    let mut cfg = tiny_config(60);
+    cfg.train.densify_grad_threshold = 1e-7; // densify almost everything hot, to exercise clone and split
+    let mut tr = trainer(&cfg, &subject);
+    let faces = subject.head.num_faces();
+    let mut densified = 0;
+    while !tr.finished() {
+        let r = tr.step();
+        if let Some((cloned, split, _)) = r.densified {
+            densified += cloned + split;
+        }
+        let n = tr.avatar.len();
+        assert_eq!(tr.avatar.binding().len(), n);
+        for g in &tr.avatar.gaussians {
+            assert_eq!(g.rows(), n, "group {}", g.name);
+            assert_eq!(g.m.dims()[0], n);
+        }
+        assert!(tr.avatar.binding().iter().all(|&b| (b as usize) < faces));
+        assert!(face_counts(tr.avatar.binding(), faces).iter().all(|&c| c > 0), "a face lost all its Gaussians");
+    }
+    assert!(densified > 0, "the test config should densify");
+    assert!(tr.avatar.len() > faces);
+}
+
+/// The tiny capture trains: front validation PSNR rises above 20 dB within 150 iterations at 96×66 pixels.
+#[test]
+fn tiny_capture_trains_to_a_useful_psnr() {
+    let device = Device::flex();
+    let subject = subject(&device);
+    let cfg = tiny_config(150);
+    let mut tr = trainer(&cfg, &subject);
+    let opts = tr.render_options();
+    let bg = tr.background();
+    let start = avatarback::avatar::evaluate::evaluate_views(&tr.avatar, &subject.val, &bg, &opts).unwrap();
+    while !tr.finished() {
+        tr.step();
+    }
+    let opts = tr.render_options();
+    let end = avatarback::avatar::evaluate::evaluate_views(&tr.avatar, &subject.val, &bg, &opts).unwrap();
+    eprintln!("val PSNR {:.2} -> {:.2} dB, SSIM {:.4} -> {:.4}", start.psnr, end.psnr, start.ssim, end.ssim);
+    assert!(end.psnr > 20.0, "val PSNR {:.2}", end.psnr);
+    assert!(end.psnr > start.psnr + 3.0);
+}
+
+/// Train k steps, checkpoint to disk, reload into a fresh trainer, continue: bitwise equal to a straight run.
+#[test]
+fn resumed_training_is_bitwise_identical() {
+    let device = Device::flex();
+    let subject = subject(&device);
+    let cfg = tiny_config(70);
+    let mut straight = trainer(&cfg, &subject);
+    while !straight.finished() {
+        straight.step();
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let mut first = trainer(&cfg, &subject);
+    for _ in 0..33 {
+        first.step();
+    }
+    write_checkpoint(dir.path(), &first.to_checkpoint(), 2).unwrap();
+    drop(first);
+    let loaded = load_latest(dir.path()).checkpoint.expect("checkpoint");
+    let mut resumed = trainer(&cfg, &subject);
+    resumed.restore(&loaded).unwrap();
+    while !resumed.finished() {
+        resumed.step();
+    }
+    let (a, b) = (straight.to_checkpoint(), resumed.to_checkpoint());
+    assert_eq!(a.tensors.keys().collect::<Vec<_>>(), b.tensors.keys().collect::<Vec<_>>());
+    for (name, t) in &a.tensors {
+        assert!(t == &b.tensors[name], "tensor {name} differs after resume");
+    }
+    assert_eq!(a.state, b.state);
+    assert!(straight.avatar.len() != subject.head.num_faces(), "the window should include densification");
+    let _ = GAUSSIAN_GROUPS;
+}
+
+/// `fit` stopped mid-run (as if killed), its newest checkpoint truncated, then resumed: the outputs are
+/// byte-identical to an uninterrupted run, the broken checkpoint is reported and skipped.
+#[test]
+fn fit_resume_after_kill_matches_uninterrupted_run() {
+    let device = Device::flex();
+    let out = tempfile::tempdir().unwrap();
+    let mut cfg = tiny_config(45);
+    cfg.name = "straight".into();
+    let opts = |cfg: &FitConfig, stop_at| FitOptions {
+        data: Some(tiny_capture().to_path_buf()),
+        config: cfg.clone(),
+        out: out.path().to_path_buf(),
+        resume: None,
+        head_model: None,
+        device: device.clone(),
+        progress: false,
+        stop_at,
+    };
+    let straight = fit(&opts(&cfg, None)).unwrap();
+    assert!(straight.completed);
+    let m = straight.metrics.clone().unwrap();
+    assert!(m.val.is_some() && m.test.is_some() && m.back.is_some(), "{m:?}");
+
+    cfg.name = "killed".into();
+    let killed = fit(&opts(&cfg, Some(30))).unwrap();
+    assert!(!killed.completed);
+    let ckpts = killed.run_dir.join("reconstruct/checkpoints");
+    let newest = ckpts.join("ckpt-00000030.safetensors");
+    let bytes = std::fs::read(&newest).unwrap();
+    std::fs::write(&newest, &bytes[..bytes.len() - 100]).unwrap();
+    let resumed = fit(&FitOptions { resume: Some(killed.run_dir.clone()), ..opts(&cfg, None) }).unwrap();
+    assert!(resumed.completed);
+    assert!(resumed.warnings.iter().any(|w| w.contains("ckpt-00000030")), "{:?}", resumed.warnings);
+    for file in ["avatar.safetensors", "point_cloud.ply", "reconstruct/curve.json"] {
+        let a = std::fs::read(straight.run_dir.join(file)).unwrap();
+        let b = std::fs::read(resumed.run_dir.join(file)).unwrap();
+        assert!(a == b, "{file} differs between the straight and the resumed run");
+    }
+    for file in ["config.toml", "metrics.json", "turntable.png", "training_curve.png", "turntable/az_180.png"] {
+        assert!(resumed.run_dir.join(file).is_file(), "missing {file}");
+    }
+}

@@ -1,0 +1,449 @@
+//! Renderer conformance: gsplat fixtures, finite-difference gradients, cpu vs wgpu, invariants, determinism.
+
+use avatarback::splat::cpu::{self, HostSplats};
+use avatarback::splat::ply::GaussianCloud;
+use avatarback::splat::{self, Camera, Gaussians, RenderOptions, RenderSetup};
+use burn::prelude::*;
+use glam::{Mat4, Vec3};
+
+const FIXTURES: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/fixtures/gsplat");
+
+// ---- helpers ------------------------------------------------------------------------------------------------------
+
+struct Fixture {
+    cloud: GaussianCloud,
+    /// [H,W,4]
+    out: Vec<f32>,
+}
+
+fn load_fixture(name: &str) -> Fixture {
+    let bytes = std::fs::read(format!("{FIXTURES}/{name}.safetensors")).expect("fixture present");
+    let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
+    let get = |k: &str| -> Vec<f32> { bytemuck::cast_slice::<u8, f32>(st.tensor(k).unwrap().data()).to_vec() };
+    let n = st.tensor("opacities").unwrap().shape()[0];
+    let cloud = GaussianCloud {
+        means: get("means"),
+        quats: get("quats"),
+        log_scales: get("scales"),
+        opacities: get("opacities"),
+        sh: get("coeffs"),
+        sh_degree: 3,
+        binding: None,
+    };
+    assert_eq!(cloud.len(), n);
+    Fixture { cloud, out: get("out_img") }
+}
+
+fn fixture_camera() -> Camera {
+    let c2w = Mat4::from_cols_array_2d(&[[1.0, 0.0, 0.0, 0.123], [0.0, -1.0, 0.0, 0.456], [0.0, 0.0, -1.0, -8.0], [0.0, 0.0, 0.0, 1.0]])
+        .transpose();
+    Camera::from_c2w_opengl(c2w, 123, 82, 61.5, 61.5, 61.5, 41.0).unwrap()
+}
+
+fn host(cloud: &GaussianCloud, bg: [f32; 3]) -> HostSplats {
+    HostSplats {
+        means: cloud.means.clone(),
+        quats: cloud.quats.clone(),
+        log_scales: cloud.log_scales.clone(),
+        opacities: cloud.opacities.clone(),
+        sh: cloud.sh.clone(),
+        background: bg,
+        k: cloud.sh_coeffs(),
+    }
+}
+
+/// Renders through the public API on `device`; returns [H,W,5] (rgb, alpha, depth) and radii.
+fn render_on(device: &Device, cloud: &GaussianCloud, cam: &Camera, bg: [f32; 3], opts: &RenderOptions) -> (Vec<f32>, Vec<f32>) {
+    let g = cloud.to_gaussians(device);
+    let out = splat::render(&g, cam, Tensor::<1>::from_floats(bg, device), opts, None);
+    let rgb = out.rgb.into_data().convert::<f32>().into_vec::<f32>().unwrap();
+    let alpha = out.alpha.into_data().convert::<f32>().into_vec::<f32>().unwrap();
+    let depth = out.depth.into_data().convert::<f32>().into_vec::<f32>().unwrap();
+    let mut img = Vec::with_capacity(alpha.len() * 5);
+    for p in 0..alpha.len() {
+        img.extend_from_slice(&rgb[p * 3..p * 3 + 3]);
+        img.push(alpha[p]);
+        img.push(depth[p]);
+    }
+    (img, out.radii.into_data().convert::<f32>().into_vec::<f32>().unwrap())
+}
+
+/// Largest violation of |a − b| ≤ abs + rel·|b| (≤ 0 means within tolerance) and the largest absolute error.
+fn compare(a: &[f32], b: &[f32], abs: f32, rel: f32) -> (f32, f32) {
+    assert_eq!(a.len(), b.len());
+    let mut worst = f32::NEG_INFINITY;
+    let mut max_err = 0.0f32;
+    for (x, y) in a.iter().zip(b) {
+        let err = (x - y).abs();
+        max_err = max_err.max(err);
+        worst = worst.max(err - (abs + rel * y.abs()));
+    }
+    (worst, max_err)
+}
+
+fn wgpu() -> Option<Device> {
+    avatarback::device::wgpu_for_tests()
+}
+
+// ---- fixtures -----------------------------------------------------------------------------------------------------
+
+fn check_fixture(device: &Device, name: &str) {
+    let fx = load_fixture(name);
+    let cam = fixture_camera();
+    let (img, _) = render_on(device, &fx.cloud, &cam, [0.0; 3], &RenderOptions::gsplat_classic());
+    let ours: Vec<f32> = img.chunks(5).flat_map(|p| [p[0], p[1], p[2], p[3]]).collect();
+    let (worst, max_err) = compare(&ours, &fx.out, 1e-4, 0.01);
+    eprintln!("{name}: max abs error {max_err:.3e}");
+    assert!(worst <= 0.0, "{name}: outside 1e-4 + 1% (max abs error {max_err})");
+    // Tighter than the stated tolerance: what this renderer reaches.
+    assert!(max_err < 1e-5, "{name}: max abs error {max_err}");
+}
+
+#[test]
+fn gsplat_fixtures_match_on_cpu() {
+    for name in ["tiny_case", "basic_case"] {
+        check_fixture(&Device::flex(), name);
+    }
+}
+
+#[test]
+fn gsplat_fixtures_match_on_ndarray() {
+    #[allow(deprecated)]
+    let d = Device::ndarray();
+    check_fixture(&d, "tiny_case");
+}
+
+#[test]
+fn gsplat_fixtures_match_on_wgpu() {
+    let Some(d) = wgpu() else { return };
+    for name in ["tiny_case", "basic_case"] {
+        check_fixture(&d, name);
+    }
+}
+
+// ---- finite differences -------------------------------------------------------------------------------------------
+
+/// A 32×32 test scene: anisotropic rotated splats, SH degree 3, overlaps, and a stack of opaque splats that stops
+/// compositing early.
+fn fd_scene() -> (GaussianCloud, Camera) {
+    let cam = Camera::look_at(Vec3::new(0.05, -0.02, -2.0), Vec3::ZERO, Vec3::new(0.0, -1.0, 0.0), 32, 32, 40.0, 42.0);
+    let mut c = GaussianCloud { sh_degree: 3, ..Default::default() };
+    let splats: [([f32; 3], [f32; 4], [f32; 3], f32); 6] = [
+        ([0.0, 0.0, 0.0], [0.9, 0.1, -0.3, 0.2], [-2.2, -1.6, -2.0], 0.8),
+        ([0.25, 0.1, 0.2], [0.5, 0.6, 0.1, -0.4], [-1.7, -2.4, -1.9], 0.3),
+        ([-0.2, -0.25, -0.1], [0.2, -0.3, 0.8, 0.4], [-2.0, -2.0, -1.5], 1.2),
+        // Opaque stack in front of the first splat.
+        ([0.05, 0.0, -0.4], [1.0, 0.0, 0.0, 0.1], [-1.8, -1.9, -2.0], 4.0),
+        ([0.02, 0.03, -0.5], [1.0, 0.2, 0.0, 0.0], [-1.9, -1.8, -2.0], 4.5),
+        ([0.0, 0.05, -0.6], [1.0, 0.0, 0.3, 0.0], [-2.0, -1.9, -2.1], 4.2),
+    ];
+    for (i, (m, q, s, o)) in splats.iter().enumerate() {
+        c.means.extend_from_slice(m);
+        c.quats.extend_from_slice(q);
+        c.log_scales.extend_from_slice(s);
+        c.opacities.push(*o);
+        for k in 0..16 {
+            for ch in 0..3 {
+                let v = ((i * 48 + k * 3 + ch) as f32 * 0.7).sin();
+                c.sh.push(if k == 0 { v * 1.2 } else { v * 0.15 });
+            }
+        }
+    }
+    (c, cam)
+}
+
+fn weights(len: usize) -> Vec<f32> {
+    (0..len).map(|i| ((i as f32) * 12.9898).sin() * 0.5 + 0.25).collect()
+}
+
+fn loss(img: &[f32], w: &[f32]) -> f64 {
+    img.iter().zip(w).map(|(a, b)| *a as f64 * *b as f64).sum()
+}
+
+/// The loss as a function of one flattened parameter, and all analytic gradients, for a backend.
+trait Renderer {
+    fn loss(&self, cloud: &GaussianCloud, bg: [f32; 3]) -> f64;
+    fn grads(&self, cloud: &GaussianCloud, bg: [f32; 3]) -> Vec<(String, Vec<f32>)>;
+}
+
+fn fd_options() -> RenderOptions {
+    RenderOptions { smooth_cutoff: 1e-3, ..RenderOptions::default() }
+}
+
+struct HostRenderer {
+    cam: Camera,
+    w: Vec<f32>,
+}
+
+impl Renderer for HostRenderer {
+    fn loss(&self, cloud: &GaussianCloud, bg: [f32; 3]) -> f64 {
+        let setup = RenderSetup::new(self.cam, fd_options(), cloud.sh_coeffs());
+        loss(&cpu::forward_host(&host(cloud, bg), &setup).image, &self.w)
+    }
+    fn grads(&self, cloud: &GaussianCloud, bg: [f32; 3]) -> Vec<(String, Vec<f32>)> {
+        let setup = RenderSetup::new(self.cam, fd_options(), cloud.sh_coeffs());
+        let h = host(cloud, bg);
+        let f = cpu::forward_host(&h, &setup);
+        let g = cpu::backward_host(&h, &f, &self.w, &setup);
+        named(g.means, g.quats, g.log_scales, g.opacities, g.sh, g.background.to_vec())
+    }
+}
+
+fn named(m: Vec<f32>, q: Vec<f32>, s: Vec<f32>, o: Vec<f32>, sh: Vec<f32>, bg: Vec<f32>) -> Vec<(String, Vec<f32>)> {
+    vec![
+        ("means".into(), m),
+        ("quats".into(), q),
+        ("log_scales".into(), s),
+        ("opacities".into(), o),
+        ("sh".into(), sh),
+        ("background".into(), bg),
+    ]
+}
+
+/// Through burn's autodiff on any device, with the loss Σ image·w over rgb, alpha and depth.
+struct TensorRenderer {
+    device: Device,
+    cam: Camera,
+    w: Vec<f32>,
+}
+
+impl TensorRenderer {
+    fn image(&self, g: &Gaussians, bg: Tensor<1>) -> Tensor<3> {
+        let out = splat::render(g, &self.cam, bg, &fd_options(), None);
+        let [h, w] = [self.cam.height as usize, self.cam.width as usize];
+        Tensor::cat(vec![out.rgb, out.alpha.reshape([h, w, 1]), out.depth.reshape([h, w, 1])], 2)
+    }
+}
+
+impl Renderer for TensorRenderer {
+    fn loss(&self, cloud: &GaussianCloud, bg: [f32; 3]) -> f64 {
+        let g = cloud.to_gaussians(&self.device);
+        let img = self.image(&g, Tensor::from_floats(bg, &self.device));
+        loss(&img.into_data().convert::<f32>().into_vec::<f32>().unwrap(), &self.w)
+    }
+    fn grads(&self, cloud: &GaussianCloud, bg: [f32; 3]) -> Vec<(String, Vec<f32>)> {
+        let ad = self.device.clone().autodiff();
+        let g0 = cloud.to_gaussians(&ad);
+        let g = Gaussians {
+            means: g0.means.require_grad(),
+            quats: g0.quats.require_grad(),
+            log_scales: g0.log_scales.require_grad(),
+            logit_opacities: g0.logit_opacities.require_grad(),
+            sh: g0.sh.require_grad(),
+        };
+        let bgt = Tensor::<1>::from_floats(bg, &ad).require_grad();
+        let [h, w] = [self.cam.height as usize, self.cam.width as usize];
+        let wt = Tensor::<3>::from_data(TensorData::new(self.w.clone(), [h, w, 5]), &ad);
+        let l = (self.image(&g, bgt.clone()) * wt).sum();
+        let grads = l.backward();
+        let v2 = |t: &Tensor<2>| t.grad(&grads).unwrap().into_data().convert::<f32>().into_vec::<f32>().unwrap();
+        named(
+            v2(&g.means),
+            v2(&g.quats),
+            v2(&g.log_scales),
+            g.logit_opacities.grad(&grads).unwrap().into_data().convert::<f32>().into_vec::<f32>().unwrap(),
+            g.sh.grad(&grads).unwrap().into_data().convert::<f32>().into_vec::<f32>().unwrap(),
+            bgt.grad(&grads).unwrap().into_data().convert::<f32>().into_vec::<f32>().unwrap(),
+        )
+    }
+}
+
+fn param_mut<'a>(c: &'a mut GaussianCloud, bg: &'a mut [f32; 3], name: &str) -> &'a mut [f32] {
+    match name {
+        "means" => &mut c.means,
+        "quats" => &mut c.quats,
+        "log_scales" => &mut c.log_scales,
+        "opacities" => &mut c.opacities,
+        "sh" => &mut c.sh,
+        _ => bg,
+    }
+}
+
+/// Central differences of every parameter against the analytic gradients.
+fn finite_difference_check(r: &dyn Renderer, label: &str) {
+    let (cloud, _) = fd_scene();
+    let bg = [0.3f32, 0.6, 0.9];
+    let analytic = r.grads(&cloud, bg);
+    let (eps, abs_tol, rel_tol) = (1e-3f32, 2e-3f64, 2e-2f64);
+    let mut worst = (0.0f64, String::new());
+    let mut checked = 0;
+    for (name, grad) in &analytic {
+        for i in 0..grad.len() {
+            let eval = |delta: f32| {
+                let mut c = cloud.clone();
+                let mut b = bg;
+                param_mut(&mut c, &mut b, name)[i] += delta;
+                r.loss(&c, b)
+            };
+            let num = (eval(eps) - eval(-eps)) / (2.0 * eps as f64);
+            let an = grad[i] as f64;
+            let excess = (num - an).abs() - (abs_tol + rel_tol * num.abs().max(an.abs()));
+            if excess > worst.0 || worst.1.is_empty() {
+                worst = (excess, format!("{name}[{i}]: numeric {num:.6} analytic {an:.6}"));
+            }
+            checked += 1;
+        }
+    }
+    eprintln!("{label}: {checked} gradients checked, worst {}", worst.1);
+    assert!(worst.0 <= 0.0, "{label}: gradient mismatch at {}", worst.1);
+}
+
+#[test]
+fn finite_differences_cpu_host() {
+    let (_, cam) = fd_scene();
+    finite_difference_check(&HostRenderer { cam, w: weights(32 * 32 * 5) }, "cpu host");
+}
+
+#[test]
+fn finite_differences_cpu_autodiff() {
+    let (_, cam) = fd_scene();
+    finite_difference_check(&TensorRenderer { device: Device::flex(), cam, w: weights(32 * 32 * 5) }, "cpu autodiff");
+}
+
+#[test]
+fn finite_differences_wgpu() {
+    let Some(device) = wgpu() else { return };
+    let (_, cam) = fd_scene();
+    finite_difference_check(&TensorRenderer { device, cam, w: weights(32 * 32 * 5) }, "wgpu");
+}
+
+#[test]
+fn fd_scene_exercises_early_termination() {
+    let (cloud, cam) = fd_scene();
+    let setup = RenderSetup::new(cam, fd_options(), cloud.sh_coeffs());
+    let f = cpu::forward_host(&host(&cloud, [0.0; 3]), &setup);
+    // Some pixel stopped before its tile's last splat although its transmittance is tiny.
+    let (gw, _) = setup.tile_grid();
+    let stopped = (0..32 * 32).any(|p| {
+        let tile = (p / 32 / 16) * gw as usize + (p % 32) / 16;
+        f.final_t[p] < 1e-3 && f.last[p] < f.tile_offsets[tile + 1]
+    });
+    assert!(stopped, "no pixel terminated early");
+}
+
+// ---- cpu vs wgpu --------------------------------------------------------------------------------------------------
+
+#[test]
+fn cpu_and_wgpu_agree_on_random_scenes() {
+    let Some(gpu) = wgpu() else { return };
+    let cam = Camera::look_at(Vec3::new(0.0, 0.0, 0.6), Vec3::ZERO, Vec3::Y, 96, 80, 150.0, 150.0);
+    let mut cloud = splat::bench::head_scene(3000, 3);
+    for s in cloud.log_scales.iter_mut() {
+        *s += 0.5;
+    }
+    let opts = RenderOptions::default();
+    let (a, ra) = render_on(&Device::flex(), &cloud, &cam, [1.0, 1.0, 1.0], &opts);
+    let (b, rb) = render_on(&gpu, &cloud, &cam, [1.0, 1.0, 1.0], &opts);
+    let (worst, max_err) = compare(&b, &a, 1e-4, 1e-3);
+    eprintln!("cpu vs wgpu forward: max abs error {max_err:.3e}");
+    assert!(worst <= 0.0, "forward differs: {max_err}");
+    assert_eq!(ra, rb, "radii differ");
+
+    let w = weights(96 * 80 * 5);
+    let cg = TensorRenderer { device: Device::flex(), cam, w: w.clone() }.grads(&cloud, [1.0; 3]);
+    let gg = TensorRenderer { device: gpu, cam, w }.grads(&cloud, [1.0; 3]);
+    for ((name, x), (_, y)) in cg.iter().zip(&gg) {
+        let scale = x.iter().fold(0.0f32, |m, v| m.max(v.abs())).max(1e-6);
+        let (_, max_err) = compare(y, x, 0.0, 0.0);
+        eprintln!("cpu vs wgpu {name}: max abs error {max_err:.3e} of max {scale:.3e}");
+        assert!(max_err <= 2e-3 * scale, "{name}: {max_err} vs scale {scale}");
+    }
+}
+
+// ---- invariants ---------------------------------------------------------------------------------------------------
+
+fn small_cam() -> Camera {
+    Camera::look_at(Vec3::new(0.0, 0.0, -2.0), Vec3::ZERO, Vec3::new(0.0, -1.0, 0.0), 40, 30, 40.0, 40.0)
+}
+
+#[test]
+fn no_gaussians_render_the_background() {
+    let cloud = GaussianCloud { sh_degree: 0, ..Default::default() };
+    let (img, _) = render_on(&Device::flex(), &cloud, &small_cam(), [0.2, 0.4, 0.6], &RenderOptions::default());
+    for p in img.chunks(5) {
+        assert_eq!(p, &[0.2, 0.4, 0.6, 0.0, 0.0]);
+    }
+}
+
+#[test]
+fn hidden_gaussians_change_nothing() {
+    let (cloud, _) = fd_scene();
+    let cam = small_cam();
+    let opts = RenderOptions::default();
+    let (base, _) = render_on(&Device::flex(), &cloud, &cam, [0.5; 3], &opts);
+    let mut more = cloud.clone();
+    // Behind the camera, beyond the image edge, and below the near plane.
+    for m in [[0.0, 0.0, -3.0], [5.0, 0.0, 0.0], [0.0, 0.0, -1.995]] {
+        more.means.extend_from_slice(&m);
+        more.quats.extend_from_slice(&[1.0, 0.0, 0.0, 0.0]);
+        more.log_scales.extend_from_slice(&[-3.0; 3]);
+        more.opacities.push(3.0);
+        more.sh.extend((0..48).map(|i| if i < 3 { 1.0 } else { 0.0 }));
+    }
+    let (img, radii) = render_on(&Device::flex(), &more, &cam, [0.5; 3], &opts);
+    assert_eq!(img, base);
+    assert_eq!(&radii[cloud.len()..], &[0.0, 0.0, 0.0]);
+}
+
+#[test]
+fn non_finite_inputs_do_not_poison_other_pixels() {
+    let (cloud, _) = fd_scene();
+    let cam = small_cam();
+    let opts = RenderOptions::default();
+    let (base, _) = render_on(&Device::flex(), &cloud, &cam, [0.5; 3], &opts);
+    let mut bad = cloud.clone();
+    for (i, v) in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY].into_iter().enumerate() {
+        bad.means.extend_from_slice(&[0.0, 0.0, 0.0]);
+        bad.quats.extend_from_slice(&[1.0, 0.0, 0.0, 0.0]);
+        bad.log_scales.extend_from_slice(&[-2.0; 3]);
+        bad.opacities.push(1.0);
+        bad.sh.extend((0..48).map(|_| 0.1));
+        let n = bad.len() - 1;
+        match i {
+            0 => bad.means[3 * n] = v,
+            1 => bad.log_scales[3 * n + 1] = v,
+            _ => bad.quats[4 * n] = v,
+        }
+    }
+    let mut nan_quat = cloud.clone();
+    nan_quat.quats[0] = f32::NAN;
+    let (img, radii) = render_on(&Device::flex(), &bad, &cam, [0.5; 3], &opts);
+    assert_eq!(img, base, "non-finite splats changed the image");
+    assert!(radii[cloud.len()..].iter().all(|r| *r == 0.0));
+    // A splat with a NaN quaternion is dropped; everything stays finite.
+    let (img, _) = render_on(&Device::flex(), &nan_quat, &cam, [0.5; 3], &opts);
+    assert!(img.iter().all(|v| v.is_finite()));
+    let g = HostRenderer { cam, w: weights(40 * 30 * 5) }.grads(&bad, [0.5; 3]);
+    for (name, v) in g {
+        assert!(v.iter().all(|x| x.is_finite()), "{name} gradient not finite");
+    }
+}
+
+#[test]
+fn cpu_render_is_bitwise_deterministic_across_thread_counts() {
+    let cam = Camera::look_at(Vec3::new(0.0, 0.0, 0.6), Vec3::ZERO, Vec3::Y, 120, 90, 180.0, 180.0);
+    let cloud = splat::bench::head_scene(4000, 11);
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| HostRenderer { cam, w: weights(120 * 90 * 5) }.grads(&cloud, [1.0; 3]))
+    };
+    let one = run(1);
+    let three = run(3);
+    for ((n, a), (_, b)) in one.iter().zip(&three) {
+        let same = a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits());
+        assert!(same, "{n} differs between 1 and 3 threads");
+    }
+}
+
+#[test]
+fn grad_probe_receives_the_screen_space_gradient_norm() {
+    let (cloud, cam) = fd_scene();
+    let ad = Device::flex().autodiff();
+    let g = cloud.to_gaussians(&ad);
+    let probe = Tensor::<1>::zeros([cloud.len()], &ad).require_grad();
+    let out = splat::render(&g, &cam, Tensor::zeros([3], &ad), &RenderOptions::default(), Some(probe.clone()));
+    let grads = out.rgb.sum().backward();
+    let p = probe.grad(&grads).unwrap().into_data().convert::<f32>().into_vec::<f32>().unwrap();
+    assert!(p.iter().all(|v| *v >= 0.0 && v.is_finite()));
+    assert!(p.iter().any(|v| *v > 0.0));
+}
