@@ -141,12 +141,16 @@ fn densification_keeps_bindings_consistent() {
     assert!(tr.avatar.len() > faces);
 }
 
-/// The tiny capture trains: front validation PSNR rises above 20 dB within 150 iterations at 96×66 pixels.
+/// The tiny capture trains: front validation PSNR rises above 25 dB within 150 iterations at 96×66 pixels.
 #[test]
 fn tiny_capture_trains_to_a_useful_psnr() {
     let device = Device::flex();
     let subject = subject(&device);
-    let cfg = tiny_config(150);
+    let mut cfg = tiny_config(150);
+    // The demo's schedule compressed: densify from 60, no opacity reset before the end.
+    cfg.train.densify_from_iter = 60;
+    cfg.train.opacity_reset_interval = 100_000;
+    cfg.train.sh_increase_interval = 40;
     let mut tr = trainer(&cfg, &subject);
     let opts = tr.render_options();
     let bg = tr.background();
@@ -157,7 +161,7 @@ fn tiny_capture_trains_to_a_useful_psnr() {
     let opts = tr.render_options();
     let end = avatarback::avatar::evaluate::evaluate_views(&tr.avatar, &subject.val, &bg, &opts).unwrap();
     eprintln!("val PSNR {:.2} -> {:.2} dB, SSIM {:.4} -> {:.4}", start.psnr, end.psnr, start.ssim, end.ssim);
-    assert!(end.psnr > 20.0, "val PSNR {:.2}", end.psnr);
+    assert!(end.psnr > 25.0, "val PSNR {:.2}", end.psnr);
     assert!(end.psnr > start.psnr + 3.0);
 }
 
@@ -234,5 +238,26 @@ fn fit_resume_after_kill_matches_uninterrupted_run() {
     }
     for file in ["config.toml", "metrics.json", "turntable.png", "training_curve.png", "turntable/az_180.png"] {
         assert!(resumed.run_dir.join(file).is_file(), "missing {file}");
+    }
+}
+
+/// Bad input reaches the user as an error naming the file, with exit code 2, never a panic.
+#[test]
+fn fit_reports_bad_input_with_exit_code_2() {
+    let dir = tempfile::tempdir().unwrap();
+    let bin = env!("CARGO_BIN_EXE_avatarback");
+    let bad_config = dir.path().join("bad.toml");
+    std::fs::write(&bad_config, "name = \"x\"\nseed = \"not a number\"\n").unwrap();
+    let cases: Vec<Vec<std::ffi::OsString>> = vec![
+        vec!["fit".into(), "--config".into(), bad_config.clone().into()],
+        vec!["fit".into(), "--config".into(), dir.path().join("missing.toml").into()],
+        vec!["fit".into(), "--resume".into(), dir.path().into()],
+        vec!["fit".into(), "--data".into(), dir.path().into(), "--out".into(), dir.path().join("runs").into()],
+    ];
+    for args in cases {
+        let out = std::process::Command::new(bin).args(&args).output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(stderr.starts_with("error:") && !stderr.contains("panicked"), "{args:?}: {stderr}");
     }
 }

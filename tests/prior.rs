@@ -2,13 +2,13 @@
 //!
 //! The conformance tests load a reference fixture made by running PanoHead's own code (default
 //! `../shared/fixtures/panohead/tiny_a.safetensors`, or `AVATARBACK_PANOHEAD_FIXTURE`), take every setting from its
-//! tensors and metadata, and compare outputs and gradients. Tolerances: outputs within 1e-4 × the tensor's max
-//! magnitude (max abs error), gradients within 1e-3 of the gradient's max magnitude.
+//! tensors and metadata, and compare outputs and gradients. Tolerances: max abs error within 1e-5 × the tensor's max
+//! magnitude, for outputs and gradients alike (the issue asks for 1e-4 and 1e-3; tiny_a reaches about 1e-6).
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-use avatarback::prior::camera::{label, label_from_camera, camera_from_label, orbit_label};
+use avatarback::prior::camera::{camera_from_label, label, label_from_camera, orbit_label};
 use avatarback::prior::config::{NoiseMode, Sampling};
 use avatarback::prior::generator::{Generator, SynthesisOptions};
 use avatarback::prior::layers::{conv_up2, demodulation_coefficients, upsample2d};
@@ -20,10 +20,10 @@ use burn::prelude::*;
 use burn::tensor::TensorData;
 use glam::Vec3;
 
-/// Output tolerance: max |got − want| ≤ OUT_TOL × max |want|.
-const OUT_TOL: f32 = 1e-4;
-/// Gradient tolerance: max |got − want| ≤ GRAD_TOL × max |want|.
-const GRAD_TOL: f32 = 1e-3;
+/// Output tolerance: max |got − want| ≤ OUT_TOL × max |want| (tiny_a reaches ≤ 1.3e−6 on flex and lavapipe).
+const OUT_TOL: f32 = 1e-5;
+/// Gradient tolerance: max |got − want| ≤ GRAD_TOL × max |want| (tiny_a reaches ≤ 1.6e−6 on flex).
+const GRAD_TOL: f32 = 1e-5;
 
 fn fixture_path() -> PathBuf {
     match std::env::var("AVATARBACK_PANOHEAD_FIXTURE") {
@@ -105,7 +105,7 @@ impl Fixture {
 }
 
 fn host<const D: usize>(t: Tensor<D>) -> Vec<f32> {
-    t.into_data().convert::<f32>().into_vec::<f32>().unwrap()
+    t.into_data().convert::<f32>().try_into_vec::<f32>().unwrap()
 }
 
 /// Asserts max |got − want| ≤ tol × max |want|; returns the achieved ratio.
@@ -121,7 +121,10 @@ fn assert_close(name: &str, got: &[f32], want: &[f32], tol: f32) -> f32 {
         }
     }
     let ratio = err / scale;
-    eprintln!("{name}: max abs err {err:.3e} (at {at}: {} vs {}), max |ref| {scale:.3e}, ratio {ratio:.3e}", got[at], want[at]);
+    eprintln!(
+        "{name}: max abs err {err:.3e} (at {at}: {} vs {}), max |ref| {scale:.3e}, ratio {ratio:.3e}",
+        got[at], want[at]
+    );
     assert!(ratio <= tol, "{name}: max abs error {err:e} exceeds {tol:e} × {scale:e}");
     ratio
 }
@@ -223,8 +226,12 @@ fn released_architecture_has_the_documented_295_keys() {
         if !known.iter().any(|p| name.starts_with(p)) || !shape.starts_with('[') {
             continue;
         }
-        let dims: Vec<usize> =
-            shape.trim_matches(|c| c == '[' || c == ']').split(',').filter(|s| !s.is_empty()).map(|s| s.parse().unwrap()).collect();
+        let dims: Vec<usize> = shape
+            .trim_matches(|c| c == '[' || c == ']')
+            .split(',')
+            .filter(|s| !s.is_empty())
+            .map(|s| s.parse().unwrap())
+            .collect();
         documented.push((name.to_string(), dims));
     }
     let arch = Architecture::released();
@@ -260,8 +267,10 @@ fn modulated_conv_matches_the_direct_formula() {
     let styles = Tensor::<2>::random([n, ci], burn::tensor::Distribution::Uniform(0.5, 1.5), &device);
     // Ours: scale inputs, shared conv, scale outputs.
     let d = demodulation_coefficients(&weight, &styles);
-    let ours = avatarback::prior::layers::conv_same(avatarback::prior::layers::modulate_inputs(x.clone(), &styles), weight.clone())
-        * d.reshape([n, co, 1, 1]);
+    let ours = avatarback::prior::layers::conv_same(
+        avatarback::prior::layers::modulate_inputs(x.clone(), &styles),
+        weight.clone(),
+    ) * d.reshape([n, co, 1, 1]);
     // Direct: per-sample modulated, demodulated weights.
     let wv = host(weight.clone());
     let sv = host(styles);
@@ -314,7 +323,8 @@ fn filter_tensor(device: &Device) -> Tensor<2> {
 fn upsample_reference(x: &[f32], h: usize, w: usize) -> Vec<f32> {
     let f = [1.0f32, 3.0, 3.0, 1.0].map(|v| v / 8.0);
     let (oh, ow) = (2 * h, 2 * w);
-    let up = |i: i64, n: usize| -> Option<usize> { (i >= 0 && i % 2 == 0 && (i / 2) < n as i64).then(|| (i / 2) as usize) };
+    let up =
+        |i: i64, n: usize| -> Option<usize> { (i >= 0 && i % 2 == 0 && (i / 2) < n as i64).then(|| (i / 2) as usize) };
     let mut out = vec![0.0; oh * ow];
     for p in 0..oh {
         for q in 0..ow {
@@ -370,7 +380,7 @@ fn resize_matches_bilinear_and_antialiased_weights() {
     assert!((row0[0] - 3.0 / 7.0).abs() < 1e-6 && (row0[2] - 1.0 / 7.0).abs() < 1e-6, "{row0:?}");
     // Upsampling 2× (align_corners false): output 1 sits at input 0.25.
     let u = resize_matrix(4, 8, true);
-    assert!((u[8] - 0.75).abs() < 1e-6 && (u[9] - 0.25).abs() < 1e-6);
+    assert!((u[4] - 0.75).abs() < 1e-6 && (u[5] - 0.25).abs() < 1e-6, "{u:?}");
     assert!((u[0] - 1.0).abs() < 1e-6);
 }
 
@@ -443,7 +453,8 @@ fn trigrid_op_autodiff_matches_the_host_backward() {
     let dims = GridDims { n: 1, c: 2, d: 3, h: 4, w: 4, m: 5 };
     let pv = random_vec(3 * dims.c * dims.d * dims.h * dims.w, 4);
     let cv = random_vec(dims.m * 3, 5);
-    let planes = Tensor::<5>::from_data(TensorData::new(pv.clone(), [3, dims.c, dims.d, dims.h, dims.w]), &device).require_grad();
+    let planes = Tensor::<5>::from_data(TensorData::new(pv.clone(), [3, dims.c, dims.d, dims.h, dims.w]), &device)
+        .require_grad();
     let coords = Tensor::<3>::from_data(TensorData::new(cv.clone(), [1, dims.m, 3]), &device).require_grad();
     let out = trigrid_sample(planes.clone(), coords.clone());
     let grads = out.clone().sum().backward();
@@ -461,7 +472,8 @@ fn trigrid_wgpu_matches_cpu() {
     let cv = random_vec(dims.m * 3, 7);
     let gv = random_vec(dims.m * dims.c, 8);
     let ad = device.clone().autodiff();
-    let planes = Tensor::<5>::from_data(TensorData::new(pv.clone(), [3, dims.c, dims.d, dims.h, dims.w]), &ad).require_grad();
+    let planes =
+        Tensor::<5>::from_data(TensorData::new(pv.clone(), [3, dims.c, dims.d, dims.h, dims.w]), &ad).require_grad();
     let coords = Tensor::<3>::from_data(TensorData::new(cv.clone(), [1, dims.m, 3]), &ad).require_grad();
     let weights = Tensor::<3>::from_data(TensorData::new(gv.clone(), [1, dims.m, dims.c]), &ad);
     let out = trigrid_sample(planes.clone(), coords.clone());
@@ -572,4 +584,30 @@ fn loader_rejects_bad_files_naming_the_problem() {
     // Plain (unprefixed) names load too.
     let plain = write_safetensors(dir.path(), "plain.safetensors", &tiny_weights());
     Generator::load(&plain, &Device::flex()).expect("plain names load");
+}
+
+/// Runs `avatarback::prior::bench` (not a check): `cargo test --release --test prior bench_prior -- --ignored
+/// --nocapture`; `AVATARBACK_BENCH_RELEASED=64,128` adds the released configuration, `AVATARBACK_BENCH_DEVICES=cpu,wgpu`.
+#[test]
+#[ignore]
+fn bench_prior() {
+    let parse = |k: &str| std::env::var(k).ok().filter(|s| !s.is_empty());
+    let released = parse("AVATARBACK_BENCH_RELEASED")
+        .map(|s| s.split(',').map(|v| v.trim().parse().unwrap()).collect())
+        .unwrap_or_default();
+    let device = parse("AVATARBACK_BENCH_DEVICES")
+        .map(|s| {
+            s.split(',')
+                .map(|v| <avatarback::device::Backend as clap::ValueEnum>::from_str(v.trim(), true).unwrap())
+                .collect()
+        })
+        .unwrap_or(vec![avatarback::device::Backend::Cpu]);
+    let runs = parse("AVATARBACK_BENCH_RUNS").map(|s| s.parse().unwrap()).unwrap_or(3);
+    avatarback::prior::bench::run_prior_bench(avatarback::prior::bench::PriorBenchArgs {
+        tiny: fixture_path(),
+        device,
+        released,
+        runs,
+    })
+    .unwrap();
 }

@@ -129,13 +129,15 @@ fn fd_scene() -> (GaussianCloud, Camera) {
     let cam = Camera::look_at(Vec3::new(0.05, -0.02, -2.0), Vec3::ZERO, Vec3::new(0.0, -1.0, 0.0), 32, 32, 40.0, 42.0);
     let mut c = GaussianCloud { sh_degree: 3, ..Default::default() };
     let splats: [([f32; 3], [f32; 4], [f32; 3], f32); 6] = [
-        ([0.0, 0.0, 0.0], [0.9, 0.1, -0.3, 0.2], [-2.2, -1.6, -2.0], 0.8),
+        ([0.0, 0.0, 0.0], [0.9, 0.1, -0.3, 0.2], [-2.2, -1.6, -2.0], 2.0),
         ([0.25, 0.1, 0.2], [0.5, 0.6, 0.1, -0.4], [-1.7, -2.4, -1.9], 0.3),
         ([-0.2, -0.25, -0.1], [0.2, -0.3, 0.8, 0.4], [-2.0, -2.0, -1.5], 1.2),
-        // Opaque stack in front of the first splat.
-        ([0.05, 0.0, -0.4], [1.0, 0.0, 0.0, 0.1], [-1.8, -1.9, -2.0], 4.0),
-        ([0.02, 0.03, -0.5], [1.0, 0.2, 0.0, 0.0], [-1.9, -1.8, -2.0], 4.5),
-        ([0.0, 0.05, -0.6], [1.0, 0.0, 0.3, 0.0], [-2.0, -1.9, -2.1], 4.2),
+        // In front of the first splat: a translucent splat and two nearly opaque ones (o ≈ 0.985, below the
+        // alpha clamp), behind which the transmittance is ~2e-4, so the first splat stops compositing where it
+        // is dense. The stop is a discontinuity of the image, but the jumps it causes are ~1e-4 per pixel.
+        ([0.05, 0.0, -0.4], [1.0, 0.0, 0.0, 0.1], [-1.8, -1.9, -2.0], -1.0),
+        ([0.02, 0.03, -0.5], [1.0, 0.2, 0.0, 0.0], [-1.9, -1.8, -2.0], 4.2),
+        ([0.0, 0.05, -0.6], [1.0, 0.0, 0.3, 0.0], [-2.0, -1.9, -2.1], 4.1),
     ];
     for (i, (m, q, s, o)) in splats.iter().enumerate() {
         c.means.extend_from_slice(m);
@@ -160,31 +162,26 @@ fn loss(img: &[f32], w: &[f32]) -> f64 {
     img.iter().zip(w).map(|(a, b)| *a as f64 * *b as f64).sum()
 }
 
-/// The loss as a function of one flattened parameter, and all analytic gradients, for a backend.
-trait Renderer {
-    fn loss(&self, cloud: &GaussianCloud, bg: [f32; 3]) -> f64;
-    fn grads(&self, cloud: &GaussianCloud, bg: [f32; 3]) -> Vec<(String, Vec<f32>)>;
-}
-
 fn fd_options() -> RenderOptions {
-    RenderOptions { smooth_cutoff: 1e-3, ..RenderOptions::default() }
+    RenderOptions { smooth_cutoff: 3e-3, ..RenderOptions::default() }
 }
 
+/// Analytic gradients of Σ image·w (over rgb, alpha and depth) from one backend.
+trait Gradients {
+    fn grads(&self, cloud: &GaussianCloud, bg: [f32; 3], w: &[f32]) -> Vec<(String, Vec<f32>)>;
+}
+
+/// The CPU rasteriser called directly on host memory.
 struct HostRenderer {
     cam: Camera,
-    w: Vec<f32>,
 }
 
-impl Renderer for HostRenderer {
-    fn loss(&self, cloud: &GaussianCloud, bg: [f32; 3]) -> f64 {
-        let setup = RenderSetup::new(self.cam, fd_options(), cloud.sh_coeffs());
-        loss(&cpu::forward_host(&host(cloud, bg), &setup).image, &self.w)
-    }
-    fn grads(&self, cloud: &GaussianCloud, bg: [f32; 3]) -> Vec<(String, Vec<f32>)> {
+impl Gradients for HostRenderer {
+    fn grads(&self, cloud: &GaussianCloud, bg: [f32; 3], w: &[f32]) -> Vec<(String, Vec<f32>)> {
         let setup = RenderSetup::new(self.cam, fd_options(), cloud.sh_coeffs());
         let h = host(cloud, bg);
         let f = cpu::forward_host(&h, &setup);
-        let g = cpu::backward_host(&h, &f, &self.w, &setup);
+        let g = cpu::backward_host(&h, &f, w, &setup);
         named(g.means, g.quats, g.log_scales, g.opacities, g.sh, g.background.to_vec())
     }
 }
@@ -200,11 +197,10 @@ fn named(m: Vec<f32>, q: Vec<f32>, s: Vec<f32>, o: Vec<f32>, sh: Vec<f32>, bg: V
     ]
 }
 
-/// Through burn's autodiff on any device, with the loss Σ image·w over rgb, alpha and depth.
+/// Through the public API and burn's autodiff on any device.
 struct TensorRenderer {
     device: Device,
     cam: Camera,
-    w: Vec<f32>,
 }
 
 impl TensorRenderer {
@@ -215,13 +211,8 @@ impl TensorRenderer {
     }
 }
 
-impl Renderer for TensorRenderer {
-    fn loss(&self, cloud: &GaussianCloud, bg: [f32; 3]) -> f64 {
-        let g = cloud.to_gaussians(&self.device);
-        let img = self.image(&g, Tensor::from_floats(bg, &self.device));
-        loss(&img.into_data().convert::<f32>().into_vec::<f32>().unwrap(), &self.w)
-    }
-    fn grads(&self, cloud: &GaussianCloud, bg: [f32; 3]) -> Vec<(String, Vec<f32>)> {
+impl Gradients for TensorRenderer {
+    fn grads(&self, cloud: &GaussianCloud, bg: [f32; 3], weights: &[f32]) -> Vec<(String, Vec<f32>)> {
         let ad = self.device.clone().autodiff();
         let g0 = cloud.to_gaussians(&ad);
         let g = Gaussians {
@@ -233,14 +224,14 @@ impl Renderer for TensorRenderer {
         };
         let bgt = Tensor::<1>::from_floats(bg, &ad).require_grad();
         let [h, w] = [self.cam.height as usize, self.cam.width as usize];
-        let wt = Tensor::<3>::from_data(TensorData::new(self.w.clone(), [h, w, 5]), &ad);
+        let wt = Tensor::<3>::from_data(TensorData::new(weights.to_vec(), [h, w, 5]), &ad);
         let l = (self.image(&g, bgt.clone()) * wt).sum();
         let grads = l.backward();
-        let v2 = |t: &Tensor<2>| t.grad(&grads).unwrap().into_data().convert::<f32>().into_vec::<f32>().unwrap();
+        let v = |t: Option<Tensor<2>>| t.unwrap().into_data().convert::<f32>().into_vec::<f32>().unwrap();
         named(
-            v2(&g.means),
-            v2(&g.quats),
-            v2(&g.log_scales),
+            v(g.means.grad(&grads)),
+            v(g.quats.grad(&grads)),
+            v(g.log_scales.grad(&grads)),
             g.logit_opacities.grad(&grads).unwrap().into_data().convert::<f32>().into_vec::<f32>().unwrap(),
             g.sh.grad(&grads).unwrap().into_data().convert::<f32>().into_vec::<f32>().unwrap(),
             bgt.grad(&grads).unwrap().into_data().convert::<f32>().into_vec::<f32>().unwrap(),
@@ -259,52 +250,85 @@ fn param_mut<'a>(c: &'a mut GaussianCloud, bg: &'a mut [f32; 3], name: &str) -> 
     }
 }
 
-/// Central differences of every parameter against the analytic gradients.
-fn finite_difference_check(r: &dyn Renderer, label: &str) {
-    let (cloud, _) = fd_scene();
+const PARAMS: [&str; 6] = ["means", "quats", "log_scales", "opacities", "sh", "background"];
+
+/// Central differences of every parameter (with the CPU forward in f64 sums) against a backend's analytic
+/// gradients. Early termination makes the image piecewise smooth: a pixel whose stopping point moves under any
+/// ±eps perturbation lies on a seam between two smooth pieces, so it gets zero weight in both the numeric and the
+/// analytic gradient; every other pixel, terminated or not, is checked.
+fn finite_difference_check(backend: &dyn Gradients, label: &str) {
+    let (cloud, cam) = fd_scene();
     let bg = [0.3f32, 0.6, 0.9];
-    let analytic = r.grads(&cloud, bg);
-    let (eps, abs_tol, rel_tol) = (1e-3f32, 2e-3f64, 2e-2f64);
-    let mut worst = (0.0f64, String::new());
-    let mut checked = 0;
-    for (name, grad) in &analytic {
-        for i in 0..grad.len() {
-            let eval = |delta: f32| {
-                let mut c = cloud.clone();
-                let mut b = bg;
-                param_mut(&mut c, &mut b, name)[i] += delta;
-                r.loss(&c, b)
-            };
-            let num = (eval(eps) - eval(-eps)) / (2.0 * eps as f64);
-            let an = grad[i] as f64;
-            let excess = (num - an).abs() - (abs_tol + rel_tol * num.abs().max(an.abs()));
-            if excess > worst.0 || worst.1.is_empty() {
-                worst = (excess, format!("{name}[{i}]: numeric {num:.6} analytic {an:.6}"));
+    let setup = RenderSetup::new(cam, fd_options(), cloud.sh_coeffs());
+    let eps = 2e-3f32;
+    let render = |c: &GaussianCloud, b: [f32; 3]| cpu::forward_host(&host(c, b), &setup);
+    let base = render(&cloud, bg);
+    let perturbed = |name: &str, i: usize, delta: f32| {
+        let mut c = cloud.clone();
+        let mut b = bg;
+        param_mut(&mut c, &mut b, name)[i] += delta;
+        render(&c, b)
+    };
+    let sizes: Vec<(&str, usize)> = PARAMS.iter().map(|n| (*n, param_mut(&mut cloud.clone(), &mut bg.clone(), n).len())).collect();
+    // Four-point central differences (error O(eps⁴)), so eps can be large enough to keep f32 rounding noise of
+    // the image small.
+    let steps = [2.0 * eps, eps, -eps, -2.0 * eps];
+    let mut seam = vec![false; base.last.len()];
+    let mut samples = Vec::new();
+    for &(name, len) in &sizes {
+        for i in 0..len {
+            let renders: Vec<_> = steps.iter().map(|d| perturbed(name, i, *d)).collect();
+            for r in &renders {
+                for p in 0..seam.len() {
+                    seam[p] |= r.last[p] != base.last[p];
+                }
             }
-            checked += 1;
+            samples.push((name, i, renders.into_iter().map(|r| r.image).collect::<Vec<_>>()));
         }
     }
-    eprintln!("{label}: {checked} gradients checked, worst {}", worst.1);
+    let mut w = weights(base.image.len());
+    for (p, s) in seam.iter().enumerate() {
+        if *s {
+            w[p * 5..p * 5 + 5].iter_mut().for_each(|v| *v = 0.0);
+        }
+    }
+    let analytic = backend.grads(&cloud, bg, &w);
+    // abs_tol covers the f32 rounding of the image (≈1e-7 per pixel, summed over the pixels a splat covers and
+    // divided by 12·eps); rel_tol is the usual 1 %.
+    let (abs_tol, rel_tol) = (2e-3f64, 1e-2f64);
+    let mut worst = (f64::NEG_INFINITY, String::new());
+    for (name, i, imgs) in &samples {
+        let l: Vec<f64> = imgs.iter().map(|img| loss(img, &w)).collect();
+        let num = (8.0 * (l[1] - l[2]) - (l[0] - l[3])) / (12.0 * eps as f64);
+        let an = analytic.iter().find(|(n, _)| n == name).unwrap().1[*i] as f64;
+        let excess = (num - an).abs() - (abs_tol + rel_tol * num.abs().max(an.abs()));
+        if excess > worst.0 {
+            worst = (excess, format!("{name}[{i}]: numeric {num:.6} analytic {an:.6}"));
+        }
+    }
+    let seams = seam.iter().filter(|s| **s).count();
+    eprintln!("{label}: {} gradients, {seams} seam pixels of {}, worst {}", samples.len(), seam.len(), worst.1);
+    assert!(seams < seam.len() / 10, "too many seam pixels: {seams}");
     assert!(worst.0 <= 0.0, "{label}: gradient mismatch at {}", worst.1);
 }
 
 #[test]
 fn finite_differences_cpu_host() {
     let (_, cam) = fd_scene();
-    finite_difference_check(&HostRenderer { cam, w: weights(32 * 32 * 5) }, "cpu host");
+    finite_difference_check(&HostRenderer { cam }, "cpu host");
 }
 
 #[test]
 fn finite_differences_cpu_autodiff() {
     let (_, cam) = fd_scene();
-    finite_difference_check(&TensorRenderer { device: Device::flex(), cam, w: weights(32 * 32 * 5) }, "cpu autodiff");
+    finite_difference_check(&TensorRenderer { device: Device::flex(), cam }, "cpu autodiff");
 }
 
 #[test]
 fn finite_differences_wgpu() {
     let Some(device) = wgpu() else { return };
     let (_, cam) = fd_scene();
-    finite_difference_check(&TensorRenderer { device, cam, w: weights(32 * 32 * 5) }, "wgpu");
+    finite_difference_check(&TensorRenderer { device, cam }, "wgpu");
 }
 
 #[test]
@@ -318,7 +342,8 @@ fn fd_scene_exercises_early_termination() {
         let tile = (p / 32 / 16) * gw as usize + (p % 32) / 16;
         f.final_t[p] < 1e-3 && f.last[p] < f.tile_offsets[tile + 1]
     });
-    assert!(stopped, "no pixel terminated early");
+    let min_t = f.final_t.iter().cloned().fold(1.0f32, f32::min);
+    assert!(stopped, "no pixel terminated early (min transmittance {min_t})");
 }
 
 // ---- cpu vs wgpu --------------------------------------------------------------------------------------------------
@@ -340,8 +365,8 @@ fn cpu_and_wgpu_agree_on_random_scenes() {
     assert_eq!(ra, rb, "radii differ");
 
     let w = weights(96 * 80 * 5);
-    let cg = TensorRenderer { device: Device::flex(), cam, w: w.clone() }.grads(&cloud, [1.0; 3]);
-    let gg = TensorRenderer { device: gpu, cam, w }.grads(&cloud, [1.0; 3]);
+    let cg = TensorRenderer { device: Device::flex(), cam }.grads(&cloud, [1.0; 3], &w);
+    let gg = TensorRenderer { device: gpu, cam }.grads(&cloud, [1.0; 3], &w);
     for ((name, x), (_, y)) in cg.iter().zip(&gg) {
         let scale = x.iter().fold(0.0f32, |m, v| m.max(v.abs())).max(1e-6);
         let (_, max_err) = compare(y, x, 0.0, 0.0);
@@ -413,7 +438,7 @@ fn non_finite_inputs_do_not_poison_other_pixels() {
     // A splat with a NaN quaternion is dropped; everything stays finite.
     let (img, _) = render_on(&Device::flex(), &nan_quat, &cam, [0.5; 3], &opts);
     assert!(img.iter().all(|v| v.is_finite()));
-    let g = HostRenderer { cam, w: weights(40 * 30 * 5) }.grads(&bad, [0.5; 3]);
+    let g = HostRenderer { cam }.grads(&bad, [0.5; 3], &weights(40 * 30 * 5));
     for (name, v) in g {
         assert!(v.iter().all(|x| x.is_finite()), "{name} gradient not finite");
     }
@@ -425,7 +450,7 @@ fn cpu_render_is_bitwise_deterministic_across_thread_counts() {
     let cloud = splat::bench::head_scene(4000, 11);
     let run = |threads: usize| {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-        pool.install(|| HostRenderer { cam, w: weights(120 * 90 * 5) }.grads(&cloud, [1.0; 3]))
+        pool.install(|| HostRenderer { cam }.grads(&cloud, [1.0; 3], &weights(120 * 90 * 5)))
     };
     let one = run(1);
     let three = run(3);

@@ -177,6 +177,14 @@ fn prune_old(dir: &Path, keep: usize) -> anyhow::Result<()> {
         let _ = fs::remove_file(dir.join(header_name(step)));
         let _ = fs::remove_file(dir.join(tensors_name(step)));
     }
+    // Temporary files of writes that were killed half-way (other processes' live ones carry their own pid).
+    let own = format!(".tmp-{}", std::process::id());
+    for entry in fs::read_dir(dir)?.flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if name.starts_with(".ckpt-") && name.contains(".tmp-") && !name.ends_with(&own) {
+            let _ = fs::remove_file(entry.path());
+        }
+    }
     Ok(())
 }
 

@@ -211,7 +211,8 @@ mod tests {
         let frames: Vec<RgbImage> = (0..5).map(|i| RgbImage::from_pixel(4, 3, Rgb([i * 40, 0, 0]))).collect();
         let sheet = contact_sheet(&frames, 3);
         assert_eq!(sheet.dimensions(), (12, 6));
-        assert_eq!(sheet.get_pixel(9, 4), &Rgb([160, 0, 0]));
+        assert_eq!(sheet.get_pixel(5, 4), &Rgb([160, 0, 0]));
+        assert_eq!(sheet.get_pixel(9, 4), &WHITE);
         assert_eq!(sheet.get_pixel(0, 0), &Rgb([0, 0, 0]));
     }
 }

@@ -42,6 +42,7 @@ impl Stage for Reconstruct {
         let iterations = cfg.train.iterations;
         if !(trainer.finished() && is_done(ctx.run_dir, NAME)) {
             let bar = progress_bar(ctx.progress, iterations, trainer.step_count());
+            let (session_start, first_step) = (std::time::Instant::now(), trainer.step_count());
             while !trainer.finished() {
                 let report = trainer.step();
                 let it = report.step;
@@ -69,11 +70,15 @@ impl Stage for Reconstruct {
             }
             bar.finish();
             write_figures(ctx, &trainer)?;
+            let seconds = session_start.elapsed().as_secs_f64();
+            let session_steps = trainer.step_count() - first_step;
             let summary = serde_json::json!({
                 "stage": NAME,
                 "iterations": iterations,
                 "gaussians": trainer.avatar.len(),
                 "extent": trainer.extent(),
+                "seconds_last_session": seconds,
+                "iterations_per_second_last_session": session_steps as f64 / seconds.max(1e-9),
             });
             mark_done(ctx.run_dir, NAME, &summary)?;
         }

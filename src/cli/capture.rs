@@ -1,14 +1,13 @@
 //! `avatarback capture`: makes a procedural subject — a complete GaussianAvatars-layout dataset with back views.
 //!
 //! The built-in head model gets a seeded appearance and animation and is rendered from a NeRSemble-like 16-camera
-//! frontal rig plus held-out back views (see `data::capture`). `--mesh` (a textured head scan) is not available
-//! yet and is rejected with a clear message.
+//! frontal rig plus held-out back views (see `data::capture`). With `--mesh`, a textured head scan (OBJ+MTL or
+//! binary glTF, +y up, facing +z) is captured instead, with the head model registered to it.
 
 use std::path::PathBuf;
 
 use crate::data::appearance::Hairstyle;
-use crate::data::capture::{make_procedural_subject, CaptureConfig};
-use crate::error::input_error;
+use crate::data::capture::{make_procedural_subject, make_scan_subject, CaptureConfig};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -44,7 +43,10 @@ pub struct Args {
 /// Runs the capture and prints a summary.
 pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(mesh) = &args.mesh {
-        return Err(input_error(mesh, "capturing a head scan (--mesh) is not implemented yet; omit --mesh for the procedural subject"));
+        return Err(input_error(
+            mesh,
+            "capturing a head scan (--mesh) is not implemented yet; omit --mesh for the procedural subject",
+        ));
     }
     let cfg = CaptureConfig {
         seed: args.seed,
@@ -56,14 +58,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         supersample: args.supersample,
         progress: true,
     };
-    let s = make_procedural_subject(&cfg, &args.out)?;
+    let s = match &args.mesh {
+        Some(mesh) => make_scan_subject(&cfg, mesh, &args.out)?,
+        None => make_procedural_subject(&cfg, &args.out)?,
+    };
     println!(
-        "wrote {}: {}x{} px, {} timesteps, {} hair, {} triangles; frames train {} / val {} / test {} / back {} in {:.1} s",
+        "wrote {}: {}x{} px, {} timesteps, {}, {} triangles; frames train {} / val {} / test {} / back {} in {:.1} s",
         s.out_dir.display(),
         s.width,
         s.height,
         s.timesteps,
-        s.hairstyle.name(),
+        s.hairstyle.map(|h| format!("{} hair", h.name())).unwrap_or_else(|| "scan".into()),
         s.triangles,
         s.train_frames,
         s.val_frames,

@@ -142,7 +142,7 @@ fn label_tensor(labels: &[[f32; 25]], device: &Device) -> Tensor<2> {
 /// image [1, 3, R, R] in [−1, 1] → interleaved RGB8 (PanoHead's x·127.5 + 128, clamped) and R.
 fn to_rgb8(image: Tensor<4>) -> (Vec<u8>, u32) {
     let [_, _, h, w] = image.dims();
-    let v = image.into_data().convert::<f32>().into_vec::<f32>().expect("f32 image");
+    let v = image.into_data().convert::<f32>().try_into_vec::<f32>().expect("f32 image");
     let mut rgb = vec![0u8; h * w * 3];
     for ch in 0..3 {
         for p in 0..h * w {

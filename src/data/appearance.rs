@@ -79,7 +79,7 @@ const SKIN_TONES: [[f32; 3]; 6] = [
     [0.36, 0.24, 0.17],
 ];
 const HAIR_COLOURS: [[f32; 3]; 6] = [
-    [0.06, 0.05, 0.05],
+    [0.09, 0.075, 0.07],
     [0.17, 0.11, 0.07],
     [0.33, 0.21, 0.12],
     [0.45, 0.22, 0.10],
@@ -97,12 +97,12 @@ impl Appearance {
         let hair = Vec3::from(HAIR_COLOURS[pick(&mut rng, HAIR_COLOURS.len())]);
         let iris = Vec3::from(IRIS_COLOURS[pick(&mut rng, IRIS_COLOURS.len())]);
         let style = Hairstyle::ALL[pick(&mut rng, Hairstyle::ALL.len())];
-        let lips = skin * Vec3::new(0.86, 0.55, 0.55) + Vec3::new(0.06, 0.0, 0.01);
+        let lips = skin * Vec3::new(0.84, 0.60, 0.60) + Vec3::new(0.05, 0.0, 0.01);
         let noise_offset = Vec3::new(rng.random::<f32>(), rng.random::<f32>(), rng.random::<f32>()) * 100.0;
         Self { hairstyle: hairstyle.unwrap_or(style), skin, lips, hair, iris, noise_offset }
     }
 
-    /// The albedo of `material` at canonical point `p` (eye points relative to nothing: pass the canonical point).
+    /// The albedo of `material` at the canonical (rest-pose) point `p`.
     pub fn albedo(&self, material: Material, p: Vec3, lm: &Landmarks) -> Vec3 {
         match material {
             Material::Skin => self.skin_albedo(p, lm),
@@ -119,9 +119,7 @@ impl Appearance {
         let fine = value_noise(q * 900.0) - 0.5;
         let mut c = self.skin * (1.0 + 0.10 * mottle + 0.04 * fine);
         let sx = p.x.signum();
-        let blush = gauss(p, Vec3::new(0.040 * sx, -0.022, 0.068), 0.014) * 0.7
-            + gauss(p, lm.nose_tip, 0.010) * 0.5
-            + gauss(p, Vec3::new(0.0, 0.005, 0.0), 0.2) * 0.0;
+        let blush = gauss(p, Vec3::new(0.040 * sx, -0.022, 0.068), 0.014) * 0.7 + gauss(p, lm.nose_tip, 0.010) * 0.5;
         c = c.lerp(c * Vec3::new(1.05, 0.78, 0.76), blush.min(1.0) * 0.45);
         // Lips blend in softly (the lip faces also use the lip material).
         let lip = lip_mask(p, lm);
@@ -130,8 +128,7 @@ impl Appearance {
         let brow = brow_mask(p, lm) * (0.65 + 0.35 * value_noise(Vec3::new(p.x * 3000.0, p.y * 600.0, 0.0)));
         c = c.lerp(self.hair * 0.7, brow.clamp(0.0, 1.0));
         // Eyelid crease, lash lines and socket shading.
-        for (k, e) in lm.eye_centres.iter().enumerate() {
-            let _ = k;
+        for e in &lm.eye_centres {
             let d = (p - *e).length() - lm.eye_radius;
             let above = smoothstep(e.y - 0.002, e.y + 0.003, p.y);
             let lash = (1.0 - smoothstep(0.0008, 0.0028, d)) * (0.35 + 0.65 * above);
@@ -141,8 +138,8 @@ impl Appearance {
         }
         // Nostrils.
         for sx in [-1.0f32, 1.0] {
-            let n = gauss(p, Vec3::new(0.0075 * sx, -0.024, 0.097), 0.0028);
-            c = c.lerp(Vec3::new(0.2, 0.1, 0.08), (n * 1.3).min(0.9));
+            let n = gauss(p, Vec3::new(0.0075 * sx, -0.025, 0.096), 0.0022);
+            c = c.lerp(c * 0.35, (n * 0.9).min(0.7));
         }
         c
     }
@@ -156,15 +153,14 @@ impl Appearance {
 
     fn eye_albedo(&self, q: Vec3, radius: f32) -> Vec3 {
         let d = q / radius;
-        // The iris looks along +z, turned 4° outwards.
-        let axis = Vec3::new(0.07 * d.x.signum() * 0.0 + 0.0, 0.0, 1.0).normalize();
-        let c = d.normalize_or_zero().dot(axis);
+        // The iris looks along +z in the eyeball's rest frame.
+        let c = d.normalize_or_zero().z;
         let ang = c.clamp(-1.0, 1.0).acos().to_degrees();
         if ang < 13.0 {
             return Vec3::splat(0.03);
         }
-        if ang < 35.0 {
-            let t = (ang - 13.0) / 22.0;
+        if ang < 32.0 {
+            let t = (ang - 13.0) / 19.0;
             let phi = d.y.atan2(d.x);
             let fibres = value_noise(Vec3::new(phi * 18.0, t * 4.0, 0.0));
             let ring = smoothstep(0.75, 1.0, t);
@@ -236,7 +232,7 @@ pub fn hair_offset(style: Hairstyle, p: Vec3, d: Vec3, r: f32, lm: &Landmarks) -
     let front_line = 0.072 - 0.026 * smoothstep(0.025, 0.062, ax);
     let side_line = if ax > 0.055 { over_ears } else { front_line };
     let front_w = smoothstep(-0.015, 0.035, p.z);
-    let line_front = front_line.min(side_line + 0.0 * front_w);
+    let line_front = front_line.min(side_line);
     let side_w = smoothstep(0.045, 0.065, ax) * (1.0 - smoothstep(0.02, 0.05, p.z));
     let mut line = nape + (line_front - nape) * front_w;
     line = line + (side_line.max(nape) - line) * side_w * (1.0 - front_w * 0.3);
@@ -254,8 +250,10 @@ pub fn hair_offset(style: Hairstyle, p: Vec3, d: Vec3, r: f32, lm: &Landmarks) -
             let y = lm.ray_origin.y + d.y * t;
             let behind = 1.0 - smoothstep(-0.005, 0.03, lm.ray_origin.z + dz * t);
             let length = smoothstep(end - 0.002, end + 0.012, y);
-            let curtain = (t - r) * behind * length;
-            h = h.max(curtain);
+            let weight = behind * length;
+            if weight > 0.0 {
+                h = h.max(weight * (t - r) - (1.0 - weight) * 0.004);
+            }
         }
     }
     h
@@ -276,7 +274,8 @@ pub fn hair_shell(head: &ProceduralHead, style: Hairstyle) -> Vec<Vec3> {
 
 /// Fixed studio lighting of a surface point: albedo, unit normal, unit direction to the eye.
 pub fn shade(albedo: Vec3, n: Vec3, to_eye: Vec3, material: Material) -> Vec3 {
-    const LIGHTS: [([f32; 3], f32); 3] = [([0.45, 0.55, 0.80], 0.78), ([-0.75, 0.15, 0.55], 0.32), ([0.0, 0.45, -1.0], 0.30)];
+    const LIGHTS: [([f32; 3], f32); 3] =
+        [([0.45, 0.55, 0.80], 0.78), ([-0.75, 0.15, 0.55], 0.32), ([0.0, 0.45, -1.0], 0.30)];
     let (spec_k, shininess) = match material {
         Material::Skin => (0.10, 24.0),
         Material::Lips => (0.18, 40.0),
@@ -302,7 +301,9 @@ fn gauss(p: Vec3, c: Vec3, sigma: f32) -> f32 {
 }
 
 fn hash3(x: i32, y: i32, z: i32) -> f32 {
-    let mut h = (x as u32).wrapping_mul(0x8da6_b343) ^ (y as u32).wrapping_mul(0xd816_3841) ^ (z as u32).wrapping_mul(0xcb1a_b31f);
+    let mut h = (x as u32).wrapping_mul(0x8da6_b343)
+        ^ (y as u32).wrapping_mul(0xd816_3841)
+        ^ (z as u32).wrapping_mul(0xcb1a_b31f);
     h ^= h >> 13;
     h = h.wrapping_mul(0x5bd1_e995);
     h ^= h >> 15;

@@ -30,6 +30,7 @@ use crate::splat::Camera;
 
 /// Settings of a procedural capture.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
 pub struct CaptureConfig {
     /// Seed of the appearance, identity and animation.
     pub seed: u64,
@@ -106,7 +107,8 @@ pub struct CaptureSummary {
     pub val_frames: usize,
     pub test_frames: usize,
     pub back_frames: usize,
-    pub hairstyle: Hairstyle,
+    /// The hairstyle (procedural subjects).
+    pub hairstyle: Option<Hairstyle>,
     /// Triangles rendered per view (head, eyes and hair shell).
     pub triangles: usize,
     pub seconds: f64,
@@ -124,7 +126,8 @@ pub fn make_procedural_subject(cfg: &CaptureConfig, out_dir: &Path) -> anyhow::R
     cfg.validate()?;
     let start = Instant::now();
     for sub in ["images", "fg_masks", "flame_param"] {
-        std::fs::create_dir_all(out_dir.join(sub)).with_context(|| format!("cannot create {}", out_dir.join(sub).display()))?;
+        std::fs::create_dir_all(out_dir.join(sub))
+            .with_context(|| format!("cannot create {}", out_dir.join(sub).display()))?;
     }
     let head = generated();
     let look = Appearance::from_seed(cfg.seed, cfg.hairstyle);
@@ -132,25 +135,86 @@ pub fn make_procedural_subject(cfg: &CaptureConfig, out_dir: &Path) -> anyhow::R
     let params = animate(cfg, &head.arrays);
     let posed = pose_all(&scene, &params)?;
 
+    let render = |job: &Job| {
+        let (pos, normals) = &posed[job.timestep];
+        render_view(&job.camera, pos, normals, &scene, &materials, &look, head, cfg.samples())
+    };
+    let extra = serde_json::json!({ "head_model": "procedural", "hairstyle": look.hairstyle });
+    let out = Subject { params: &params, num_vertices: head.arrays.num_vertices(), triangles: scene.num_faces() };
+    let mut summary = write_subject(cfg, out_dir, &out, &render, extra)?;
+    summary.hairstyle = Some(look.hairstyle);
+    summary.seconds = start.elapsed().as_secs_f64();
+    Ok(summary)
+}
+
+/// Captures a textured head scan (OBJ + MTL or binary glTF; +y up, facing +z): the procedural head model is
+/// registered to it (similarity + shape, chamfer fit), the scan is mapped into the model's frame and rendered,
+/// static, at every timestep from the same rig; the FLAME parameters carry the fitted shape.
+pub fn make_scan_subject(cfg: &CaptureConfig, mesh: &Path, out_dir: &Path) -> anyhow::Result<CaptureSummary> {
+    cfg.validate()?;
+    let start = Instant::now();
+    let scan = super::scan::load_scan(mesh)?;
+    let device = Device::flex();
+    let model = HeadModel::procedural(&device);
+    let stride = (scan.positions.len() / 1500).max(1);
+    let samples: Vec<Vec3> = scan.positions.iter().step_by(stride).copied().collect();
+    let reg = super::register::register(&model, &samples, 80);
+    let positions: Vec<Vec3> = scan.positions.iter().map(|p| reg.apply(*p)).collect();
+    let flat: Vec<[f32; 3]> = positions.iter().map(|p| p.to_array()).collect();
+    let normals: Vec<Vec3> = vertex_normals(&flat, &scan.faces).into_iter().map(Vec3::from).collect();
+    let params: Vec<FlameParams> = (0..cfg.timesteps)
+        .map(|_| FlameParams { shape: reg.shape.clone(), ..FlameParams::zeros(model.n_shape(), model.n_expr()) })
+        .collect();
+    let ss = cfg.samples();
+    let render = |job: &Job| render_scan_view(&job.camera, &positions, &normals, &scan, ss);
+    let extra = serde_json::json!({
+        "head_model": "procedural",
+        "scan": mesh.file_name().map(|n| n.to_string_lossy().into_owned()),
+        "registration": reg,
+    });
+    let out = Subject { params: &params, num_vertices: model.num_vertices(), triangles: scan.faces.len() };
+    let mut summary = write_subject(cfg, out_dir, &out, &render, extra)?;
+    summary.seconds = start.elapsed().as_secs_f64();
+    Ok(summary)
+}
+
+/// What [`write_subject`] needs besides the renderer.
+struct Subject<'a> {
+    params: &'a [FlameParams],
+    num_vertices: usize,
+    triangles: usize,
+}
+
+/// Renders every view with `render` and writes images, masks, parameters, transforms and `capture.json`.
+fn write_subject(
+    cfg: &CaptureConfig,
+    out_dir: &Path,
+    subject: &Subject,
+    render: &(dyn Fn(&Job) -> raster::RasterImage + Sync),
+    extra: serde_json::Value,
+) -> anyhow::Result<CaptureSummary> {
+    for sub in ["images", "fg_masks", "flame_param"] {
+        let dir = out_dir.join(sub);
+        std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    }
     let front = rig::front_rig(cfg.scale);
     let back = rig::back_rig(cfg.back_views, cfg.scale);
     let jobs = make_jobs(cfg.timesteps, &front, &back);
     let bar = progress_bar(cfg.progress, jobs.len());
-    let ss = cfg.samples();
     jobs.par_iter().try_for_each(|job| -> anyhow::Result<()> {
-        let (pos, normals) = &posed[job.timestep];
-        let img = render_view(&job.camera, pos, normals, &scene, &materials, &look, head, ss);
-        save_view(out_dir, job, &img)?;
+        save_view(out_dir, job, &render(job))?;
         bar.inc(1);
         Ok(())
     })?;
     bar.finish_and_clear();
 
-    let v = head.arrays.num_vertices();
+    let params = subject.params;
+    let v = subject.num_vertices;
     for (t, p) in params.iter().enumerate() {
         write_flame_params(&out_dir.join(flame_param_rel(t)), p, v)?;
     }
-    let mut canonical = FlameParams { shape: params[0].shape.clone(), ..FlameParams::zeros(0, head.arrays.n_expr) };
+    let n_expr = params[0].expr.len();
+    let mut canonical = FlameParams { shape: params[0].shape.clone(), ..FlameParams::zeros(0, n_expr) };
     canonical.jaw_pose = [0.3, 0.0, 0.0];
     write_flame_params(&out_dir.join("canonical_flame_param.npz"), &canonical, v)?;
 
@@ -162,9 +226,7 @@ pub fn make_procedural_subject(cfg: &CaptureConfig, out_dir: &Path) -> anyhow::R
     let test = split(&|j| is_front(j) && j.timestep >= n_train);
     let back_jobs = split(&|j| !is_front(j));
     let all_front = split(&is_front);
-    for (name, list) in
-        [("train", &train), ("val", &val), ("test", &test), ("back", &back_jobs), ("", &all_front)]
-    {
+    for (name, list) in [("train", &train), ("val", &val), ("test", &test), ("back", &back_jobs), ("", &all_front)] {
         let file = if name.is_empty() { "transforms.json".to_string() } else { format!("transforms_{name}.json") };
         write_transforms(&out_dir.join(file), list)?;
     }
@@ -178,12 +240,24 @@ pub fn make_procedural_subject(cfg: &CaptureConfig, out_dir: &Path) -> anyhow::R
         val_frames: val.len(),
         test_frames: test.len(),
         back_frames: back_jobs.len(),
-        hairstyle: look.hairstyle,
-        triangles: scene.num_faces(),
-        seconds: start.elapsed().as_secs_f64(),
+        hairstyle: None,
+        triangles: subject.triangles,
+        seconds: 0.0,
     };
-    write_metadata(out_dir, cfg, &summary, &back)?;
+    write_metadata(out_dir, cfg, &summary, &back, extra)?;
     Ok(summary)
+}
+
+/// Renders one view of a scan: texture albedo under a soft version of the studio light (scans carry baked light).
+fn render_scan_view(camera: &Camera, pos: &[Vec3], normals: &[Vec3], scan: &super::scan::Scan, ss: u32) -> raster::RasterImage {
+    let shader = |f: raster::Fragment| {
+        let tri = scan.faces[f.face as usize];
+        let n: Vec3 = (0..3).map(|k| normals[tri[k] as usize] * f.bary[k]).sum();
+        let albedo = scan.albedo(f.face as usize, f.bary);
+        let key = n.normalize_or_zero().dot(Vec3::new(0.45, 0.55, 0.8).normalize()).max(0.0);
+        (albedo * (0.78 + 0.22 * key)).clamp(Vec3::ZERO, Vec3::ONE).to_array()
+    };
+    raster::render(camera, pos, &scan.faces, ss, [1.0; 3], &shader)
 }
 
 /// The rendered scene: the head model with a hair shell appended (same topology as the skin, same blend data,
@@ -209,9 +283,19 @@ fn capture_scene(head: &ProceduralHead, style: Hairstyle) -> (ModelArrays, Vec<M
     s.shapedirs = extend_rows(&a.shapedirs, a.n_shape, 3);
     s.exprdirs = extend_rows(&a.exprdirs, a.n_expr, 3);
     s.posedirs = extend_rows(&a.posedirs, crate::head::lbs::POSE_FEATURES, 3);
-    s.j_regressor = a.j_regressor.chunks(v).flat_map(|row| row.iter().copied().chain(std::iter::repeat_n(0.0, ns))).collect();
+    s.j_regressor =
+        a.j_regressor.chunks(v).flat_map(|row| row.iter().copied().chain(std::iter::repeat_n(0.0, ns))).collect();
     s.weights.extend_from_slice(&a.weights[..ns * crate::head::NUM_JOINTS]);
-    let hair_faces: Vec<[u32; 3]> = a.faces[..head.num_skin_faces].iter().map(|f| f.map(|i| i + v as u32)).collect();
+    // Hair faces sunk entirely under the skin are never visible: leave them out (the shell is only rendered).
+    let origin = head.landmarks.ray_origin;
+    let grows: Vec<bool> = (0..ns)
+        .map(|i| (hair[i] - origin).length() - (Vec3::from(a.v_template[i]) - origin).length() > -0.001)
+        .collect();
+    let hair_faces: Vec<[u32; 3]> = a.faces[..head.num_skin_faces]
+        .iter()
+        .filter(|f| f.iter().any(|&i| grows[i as usize]))
+        .map(|f| f.map(|i| i + v as u32))
+        .collect();
     s.face_regions.extend(std::iter::repeat_n(crate::head::Region::Scalp, hair_faces.len()));
     s.faces.extend(hair_faces);
     let eye_of_face = |fi: usize| {
@@ -237,7 +321,8 @@ fn animate(cfg: &CaptureConfig, a: &ModelArrays) -> Vec<FlameParams> {
         move |u: f32| amp * (tau * f * u + ph).sin()
     };
     let expr_waves: Vec<_> = (0..a.n_expr).map(|k| wave(if k < 3 { 1.0 } else { 0.6 })).collect();
-    let (jaw, yaw, pitch, roll, neck_x, neck_y) = (wave(1.0), wave(0.30), wave(0.12), wave(0.06), wave(0.08), wave(0.10));
+    let (jaw, yaw, pitch, roll, neck_x, neck_y) =
+        (wave(1.0), wave(0.30), wave(0.12), wave(0.06), wave(0.08), wave(0.10));
     let (gaze_x, gaze_y, tx, ty) = (wave(0.12), wave(0.20), wave(0.006), wave(0.004));
     (0..cfg.timesteps)
         .map(|t| {
@@ -397,14 +482,17 @@ fn frame_entry(j: &Job) -> FrameEntry {
     }
 }
 
-/// `capture.json`: how the subject was made (the head model, seed, style, splits, back-view azimuths).
-fn write_metadata(out_dir: &Path, cfg: &CaptureConfig, s: &CaptureSummary, back: &[Camera]) -> anyhow::Result<()> {
-    let back_azimuths = rig::back_azimuths(back.len());
-    let meta = serde_json::json!({
+/// `capture.json`: how the subject was made (the head model, seed, style or scan, splits, back-view azimuths).
+fn write_metadata(
+    out_dir: &Path,
+    cfg: &CaptureConfig,
+    s: &CaptureSummary,
+    back: &[Camera],
+    extra: serde_json::Value,
+) -> anyhow::Result<()> {
+    let mut meta = serde_json::json!({
         "generator": "avatarback capture",
-        "head_model": "procedural",
         "config": cfg,
-        "hairstyle": s.hairstyle,
         "width": s.width,
         "height": s.height,
         "timesteps": s.timesteps,
@@ -412,9 +500,12 @@ fn write_metadata(out_dir: &Path, cfg: &CaptureConfig, s: &CaptureSummary, back:
         "test_timesteps": (cfg.timesteps - cfg.test_timesteps..cfg.timesteps).collect::<Vec<_>>(),
         "validation_camera": rig::VALIDATION_CAMERA,
         "back_camera_indices": (rig::FRONT_CAMERAS..rig::FRONT_CAMERAS + back.len()).collect::<Vec<_>>(),
-        "back_azimuths_deg": back_azimuths,
+        "back_azimuths_deg": rig::back_azimuths(back.len()),
         "triangles": s.triangles,
     });
+    if let (Some(m), serde_json::Value::Object(e)) = (meta.as_object_mut(), extra) {
+        m.extend(e);
+    }
     let path = out_dir.join("capture.json");
     std::fs::write(&path, serde_json::to_string_pretty(&meta)?).with_context(|| format!("cannot write {}", path.display()))
 }

@@ -116,7 +116,8 @@ impl Dataset {
             let frame = resolve_frame(&file, entry, root, &fence)
                 .map_err(|msg| input_error(&json_path, format!("frame {i}: {msg}")))?;
             if let Some(p) = &entry.flame_param_path {
-                let path = resolve_path(root, &fence, p).map_err(|m| input_error(&json_path, format!("frame {i}: {m}")))?;
+                let path =
+                    resolve_path(root, &fence, p).map_err(|m| input_error(&json_path, format!("frame {i}: {m}")))?;
                 if let Some(prev) = param_paths.insert(entry.timestep_index, path.clone()) {
                     if prev != path {
                         return Err(input_error(
@@ -233,7 +234,11 @@ fn normalize(path: &Path) -> PathBuf {
 /// Resolves a dataset-relative path and checks that it stays inside `fence`.
 fn resolve_path(root: &Path, fence: &Path, rel: &str) -> Result<PathBuf, String> {
     let p = Path::new(rel);
-    if p.is_absolute() || rel.starts_with('/') || rel.starts_with('\\') || p.components().any(|c| matches!(c, Component::Prefix(_))) {
+    if p.is_absolute()
+        || rel.starts_with('/')
+        || rel.starts_with('\\')
+        || p.components().any(|c| matches!(c, Component::Prefix(_)))
+    {
         return Err(format!("path `{rel}` is absolute; dataset paths must be relative"));
     }
     let full = normalize(&root.join(p));
@@ -270,7 +275,8 @@ fn check_frame_files(frame: &Frame) -> anyhow::Result<()> {
         if !path.is_file() {
             return Err(input_error(path, "the file is missing"));
         }
-        let got = image::image_dimensions(path).map_err(|e| input_error(path, format!("cannot read the image: {e}")))?;
+        let got =
+            image::image_dimensions(path).map_err(|e| input_error(path, format!("cannot read the image: {e}")))?;
         if got != want {
             return Err(input_error(
                 path,
@@ -287,7 +293,10 @@ fn load_frame_image(frame: &Frame) -> anyhow::Result<FrameImage> {
     let img = image::open(path).map_err(|e| input_error(path, format!("cannot decode the image: {e}")))?;
     let (width, height) = (img.width(), img.height());
     if (width, height) != (frame.camera.width, frame.camera.height) {
-        return Err(input_error(path, format!("image is {width}x{height}, expected {}x{}", frame.camera.width, frame.camera.height)));
+        return Err(input_error(
+            path,
+            format!("image is {width}x{height}, expected {}x{}", frame.camera.width, frame.camera.height),
+        ));
     }
     let has_alpha = img.color().has_alpha();
     let rgba = img.to_rgba32f();
@@ -305,7 +314,10 @@ fn load_frame_image(frame: &Frame) -> anyhow::Result<FrameImage> {
         Some(mp) => {
             let m = image::open(mp).map_err(|e| input_error(mp, format!("cannot decode the mask: {e}")))?;
             if (m.width(), m.height()) != (width, height) {
-                return Err(input_error(mp, format!("mask is {}x{}, the image {width}x{height}", m.width(), m.height())));
+                return Err(input_error(
+                    mp,
+                    format!("mask is {}x{}, the image {width}x{height}", m.width(), m.height()),
+                ));
             }
             m.to_luma32f().into_raw()
         }

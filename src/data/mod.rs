@@ -12,9 +12,11 @@ pub mod dataset;
 pub mod flame_param;
 pub mod npy;
 pub mod raster;
+pub mod register;
 pub mod rig;
+pub mod scan;
 pub mod transforms;
 
+pub use capture::{make_procedural_subject, make_scan_subject, CaptureConfig, CaptureSummary};
 pub use dataset::{Dataset, Frame, FrameImage, Split};
 pub use flame_param::{read_flame_params, write_flame_params};
-pub use capture::{make_procedural_subject, CaptureConfig, CaptureSummary};

@@ -133,7 +133,8 @@ pub fn parse_npy(bytes: &[u8]) -> Result<NpyArray, String> {
     }
     let body = &bytes[header_end..];
     let need = |size: usize| -> Result<&[u8], String> {
-        body.get(..count * size).ok_or_else(|| format!("array data truncated: {} of {} bytes", body.len(), count * size))
+        body.get(..count * size)
+            .ok_or_else(|| format!("array data truncated: {} of {} bytes", body.len(), count * size))
     };
     let data = match descr {
         "<f4" => NpyData::F32(need(4)?.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect()),
@@ -256,9 +257,10 @@ mod tests {
         let mut bytes = write_npy(&NpyArray::f32(&[3], vec![1.0, 2.0, 3.0]));
         bytes.truncate(bytes.len() - 2);
         assert!(parse_npy(&bytes).unwrap_err().contains("truncated"));
-        let be = write_npy(&NpyArray::f32(&[1], vec![1.0]));
-        let text = String::from_utf8_lossy(&be).replace("<f4", ">f4");
-        assert!(parse_npy(text.as_bytes()).unwrap_err().contains("big-endian"));
+        let mut be = write_npy(&NpyArray::f32(&[1], vec![1.0]));
+        let at = be.windows(3).position(|w| w == b"<f4").unwrap();
+        be[at] = b'>';
+        assert!(parse_npy(&be).unwrap_err().contains("big-endian"));
     }
 
     #[test]

@@ -82,7 +82,8 @@ fn project_triangles(camera: &Camera, positions: &[Vec3], faces: &[[u32; 3]], ss
         .iter()
         .map(|p| {
             let q = w2c.transform_point3(*p);
-            (q.z > NEAR).then(|| ([(camera.fx * q.x / q.z + camera.cx) * s, (camera.fy * q.y / q.z + camera.cy) * s], q.z))
+            (q.z > NEAR)
+                .then(|| ([(camera.fx * q.x / q.z + camera.cx) * s, (camera.fy * q.y / q.z + camera.cy) * s], q.z))
         })
         .collect();
     faces
@@ -214,12 +215,17 @@ mod tests {
     fn a_facing_quad_covers_its_projection_and_depth_resolves() {
         let cam = Camera::look_at(Vec3::new(0.0, 0.0, 2.0), Vec3::ZERO, Vec3::Y, 40, 30, 40.0, 40.0);
         // Two quads facing +z: a red one at z=0 and a smaller green one in front of it.
-        let quad = |s: f32, z: f32| [Vec3::new(-s, -s, z), Vec3::new(s, -s, z), Vec3::new(s, s, z), Vec3::new(-s, s, z)];
+        let quad =
+            |s: f32, z: f32| [Vec3::new(-s, -s, z), Vec3::new(s, -s, z), Vec3::new(s, s, z), Vec3::new(-s, s, z)];
         let mut pos = quad(0.5, 0.0).to_vec();
         pos.extend(quad(0.2, 0.5));
         let faces = [[0, 1, 2], [0, 2, 3], [4, 5, 6], [4, 6, 7]];
         let img = render(&cam, &pos, &faces, 2, [1.0, 1.0, 1.0], &|f| {
-            if f.face < 2 { [1.0, 0.0, 0.0] } else { [0.0, 1.0, 0.0] }
+            if f.face < 2 {
+                [1.0, 0.0, 0.0]
+            } else {
+                [0.0, 1.0, 0.0]
+            }
         });
         let px = |x: u32, y: u32| {
             let o = ((y * 40 + x) * 3) as usize;

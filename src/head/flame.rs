@@ -29,8 +29,12 @@ pub const GA_VERTICES: usize = FLAME_VERTICES + teeth::TEETH_VERTICES;
 /// Reads and validates a converted FLAME file.
 pub fn load(path: &Path) -> anyhow::Result<ModelArrays> {
     let bytes = std::fs::read(path).map_err(|e| input_error(path, format!("cannot read the FLAME file: {e}")))?;
-    let st = SafeTensors::deserialize(&bytes)
-        .map_err(|e| input_error(path, format!("not a safetensors file ({e}); convert the FLAME pickle with scripts/convert_flame.py")))?;
+    let st = SafeTensors::deserialize(&bytes).map_err(|e| {
+        input_error(
+            path,
+            format!("not a safetensors file ({e}); convert the FLAME pickle with scripts/convert_flame.py"),
+        )
+    })?;
     let (_, metadata) = SafeTensors::read_metadata(&bytes).map_err(|e| input_error(path, e.to_string()))?;
     let meta: HashMap<String, String> = metadata.metadata().clone().unwrap_or_default();
     let reader = Reader { path, st: &st };
@@ -86,6 +90,13 @@ pub fn load(path: &Path) -> anyhow::Result<ModelArrays> {
             let (up, lo) = (ring(&up, "lip_ring_upper")?, ring(&lo, "lip_ring_lower")?);
             teeth::add_teeth(&mut arrays, &up, &lo).map_err(|m| input_error(path, m))?;
         }
+        (None, None) if arrays.num_vertices() == FLAME_VERTICES => {
+            eprintln!(
+                "warning: {}: no lip rings, so the GaussianAvatars teeth are not added ({FLAME_VERTICES} vertices); \
+                 GA/VHAP parameter files expect {GA_VERTICES} (see scripts/convert_flame.py --lip-rings)",
+                path.display()
+            );
+        }
         (None, None) => {}
         _ => return Err(input_error(path, "lip_ring_upper and lip_ring_lower must be given together")),
     }
@@ -113,11 +124,12 @@ impl Reader<'_> {
         let data = t.data();
         let vals: Vec<f32> = match t.dtype() {
             Dtype::F32 => data.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect(),
-            Dtype::F64 => data
-                .chunks_exact(8)
-                .map(|b| f64::from_le_bytes(b.try_into().unwrap_or([0; 8])) as f32)
-                .collect(),
-            other => return Err(input_error(self.path, format!("tensor `{name}` has dtype {other:?}, expected F32 or F64"))),
+            Dtype::F64 => {
+                data.chunks_exact(8).map(|b| f64::from_le_bytes(b.try_into().unwrap_or([0; 8])) as f32).collect()
+            }
+            other => {
+                return Err(input_error(self.path, format!("tensor `{name}` has dtype {other:?}, expected F32 or F64")))
+            }
         };
         if vals.iter().any(|x| !x.is_finite()) {
             return Err(input_error(self.path, format!("tensor `{name}` contains NaN or infinite values")));
@@ -136,8 +148,15 @@ impl Reader<'_> {
             Dtype::I32 => d.chunks_exact(4).map(|b| i32::from_le_bytes([b[0], b[1], b[2], b[3]]) as i64).collect(),
             Dtype::U32 => d.chunks_exact(4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]) as i64).collect(),
             Dtype::I64 => d.chunks_exact(8).map(|b| i64::from_le_bytes(b.try_into().unwrap_or([0; 8]))).collect(),
-            Dtype::U64 => d.chunks_exact(8).map(|b| u64::from_le_bytes(b.try_into().unwrap_or([0; 8])) as i64).collect(),
-            other => return Err(input_error(self.path, format!("tensor `{name}` has dtype {other:?}, expected an integer type"))),
+            Dtype::U64 => {
+                d.chunks_exact(8).map(|b| u64::from_le_bytes(b.try_into().unwrap_or([0; 8])) as i64).collect()
+            }
+            other => {
+                return Err(input_error(
+                    self.path,
+                    format!("tensor `{name}` has dtype {other:?}, expected an integer type"),
+                ))
+            }
         };
         Ok((vals, shape))
     }

@@ -26,17 +26,7 @@ pub fn rodrigues(theta: Tensor<2>) -> Tensor<3> {
     let uz = axis.slice(s![.., 2..3]);
     let zero = ux.zeros_like();
     let k = Tensor::cat(
-        vec![
-            zero.clone(),
-            uz.clone().neg(),
-            uy.clone(),
-            uz,
-            zero.clone(),
-            ux.clone().neg(),
-            uy.neg(),
-            ux,
-            zero,
-        ],
+        vec![zero.clone(), uz.clone().neg(), uy.clone(), uz, zero.clone(), ux.clone().neg(), uy.neg(), ux, zero],
         1,
     )
     .reshape([n, 3, 3]);

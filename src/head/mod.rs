@@ -195,11 +195,7 @@ impl HeadModel {
         let v_shaped = self.shaped(params);
         let skinned = lbs::lbs(v_shaped.clone(), params.full_pose(b), &self.skinning);
         let translation = params::expand_rows(params.translation.clone(), b).reshape([b, 1, 3]);
-        HeadOutput {
-            vertices: skinned.vertices + translation.clone(),
-            joints: skinned.joints + translation,
-            v_shaped,
-        }
+        HeadOutput { vertices: skinned.vertices + translation.clone(), joints: skinned.joints + translation, v_shaped }
     }
 }
 

@@ -72,12 +72,7 @@ impl HeadParams {
             match p.static_offset.len() {
                 0 => offsets.extend(std::iter::repeat_n(0.0, num_vertices * 3)),
                 n if n == num_vertices * 3 => offsets.extend_from_slice(&p.static_offset),
-                n => {
-                    return Err(format!(
-                        "static_offset has {} vertices but the head model has {num_vertices}",
-                        n / 3
-                    ))
-                }
+                n => return Err(format!("static_offset has {} vertices but the head model has {num_vertices}", n / 3)),
             }
         }
         Ok(Self {

@@ -69,7 +69,7 @@ pub struct Landmarks {
 const RAY_ORIGIN: Vec3 = Vec3::new(0.0, -0.02, -0.005);
 const EYE_RADIUS: f32 = 0.0120;
 const EYE_CENTRE: Vec3 = Vec3::new(0.032, 0.022, 0.068);
-const MOUTH_Z: f32 = 0.088;
+const MOUTH_Z: f32 = 0.083;
 const MOUTH_Y_TARGET: f32 = -0.047;
 const MOUTH_HALF_WIDTH: f32 = 0.0235;
 const NECK_BOTTOM: f32 = -0.20;
@@ -161,14 +161,7 @@ pub fn generate() -> ProceduralHead {
         weights,
         face_regions,
     };
-    ProceduralHead {
-        arrays,
-        landmarks,
-        num_skin_vertices,
-        num_skin_faces,
-        directions: sphere.dirs,
-        eye_vertex_ranges,
-    }
+    ProceduralHead { arrays, landmarks, num_skin_vertices, num_skin_faces, directions: sphere.dirs, eye_vertex_ranges }
 }
 
 // ---------------------------------------------------------------------------------------------------------------
@@ -357,6 +350,19 @@ fn sd_neck(p: Vec3) -> f32 {
     a.max(b).min(0.0) + Vec3::new(a.max(0.0), b.max(0.0), 0.0).length() - round
 }
 
+/// Upper and lower eyelids: caps of spheres slightly larger than the eyeball, above and below an almond-shaped
+/// opening (`m` is the mirrored point, |x|).
+fn eyelids(m: Vec3) -> (f32, f32) {
+    let e = EYE_CENTRE;
+    let u = ((m.x - e.x) / 0.0135).clamp(-1.0, 1.0);
+    let upper_edge = e.y + 0.0050 - 0.0058 * u * u;
+    let lower_edge = e.y - 0.0056 + 0.0040 * u * u;
+    let r = (m - e).length();
+    let upper = smax(r - (EYE_RADIUS + 0.0016), upper_edge - m.y, 0.0012);
+    let lower = smax(r - (EYE_RADIUS + 0.0012), m.y - lower_edge, 0.0012);
+    (upper, lower)
+}
+
 /// The head's signed distance field (negative inside).
 struct HeadField {
     mouth_y: f32,
@@ -370,28 +376,22 @@ impl HeadField {
     fn sdf(&self, p: Vec3) -> f32 {
         let m = Vec3::new(p.x.abs(), p.y, p.z); // mirror-symmetric features use |x|
         let cranium = sd_ellipsoid(p, Vec3::new(0.0, 0.030, -0.012), Vec3::new(0.074, 0.091, 0.099));
-        let midface = sd_ellipsoid(p, Vec3::new(0.0, -0.012, 0.028), Vec3::new(0.063, 0.056, 0.060));
-        let jaw = sd_ellipsoid(p, Vec3::new(0.0, -0.056, 0.020), Vec3::new(0.053, 0.042, 0.058));
+        let midface = sd_ellipsoid(p, Vec3::new(0.0, -0.010, 0.028), Vec3::new(0.059, 0.056, 0.060));
+        let jaw = sd_ellipsoid(p, Vec3::new(0.0, -0.056, 0.020), Vec3::new(0.050, 0.042, 0.058));
         let chin = sd_ellipsoid(p, Vec3::new(0.0, -0.086, 0.060), Vec3::new(0.020, 0.016, 0.017));
-        let cheekbone = sd_ellipsoid(m, Vec3::new(0.046, 0.002, 0.052), Vec3::new(0.022, 0.015, 0.020));
+        let cheekbone = sd_ellipsoid(m, Vec3::new(0.045, 0.006, 0.052), Vec3::new(0.019, 0.012, 0.017));
         let brow = sd_capsule(m, Vec3::new(0.0, 0.040, 0.080), Vec3::new(0.040, 0.042, 0.070), 0.011, 0.008);
         let nose_bridge = sd_capsule(p, Vec3::new(0.0, 0.030, 0.084), Vec3::new(0.0, -0.010, 0.105), 0.0065, 0.0085);
         let nose_tip = sd_ellipsoid(p, Vec3::new(0.0, -0.013, 0.104), Vec3::new(0.0105, 0.0095, 0.0105));
         let nose_ala = sd_ellipsoid(m, Vec3::new(0.0115, -0.020, 0.094), Vec3::new(0.0085, 0.0065, 0.008));
         let upper_lip =
-            sd_ellipsoid(p, Vec3::new(0.0, self.mouth_y + 0.0052, 0.0845), Vec3::new(0.024, 0.0068, 0.0095));
+            sd_ellipsoid(p, Vec3::new(0.0, self.mouth_y + 0.0052, 0.0775), Vec3::new(0.024, 0.0068, 0.0095));
         let lower_lip =
-            sd_ellipsoid(p, Vec3::new(0.0, self.mouth_y - 0.0062, 0.0825), Vec3::new(0.0215, 0.0078, 0.0095));
-        let philtrum = sd_capsule(
-            p,
-            Vec3::new(0.0, -0.024, 0.092),
-            Vec3::new(0.0, self.mouth_y + 0.006, 0.090),
-            0.006,
-            0.007,
-        );
+            sd_ellipsoid(p, Vec3::new(0.0, self.mouth_y - 0.0062, 0.0755), Vec3::new(0.0215, 0.0078, 0.0095));
+        let philtrum =
+            sd_capsule(p, Vec3::new(0.0, -0.024, 0.088), Vec3::new(0.0, self.mouth_y + 0.006, 0.0845), 0.006, 0.007);
         let ear = sd_ellipsoid(m, Vec3::new(0.074, 0.004, -0.012), Vec3::new(0.012, 0.030, 0.019));
-        let upper_lid = sd_ellipsoid(m, Vec3::new(EYE_CENTRE.x, 0.0255, 0.070), Vec3::new(0.0165, 0.0090, 0.0128));
-        let lower_lid = sd_ellipsoid(m, Vec3::new(EYE_CENTRE.x, 0.0165, 0.0685), Vec3::new(0.0155, 0.0062, 0.0122));
+        let (upper_lid, lower_lid) = eyelids(m);
         let socket = (m - EYE_CENTRE).length() - (EYE_RADIUS + 0.0012);
 
         let mut d = smin(cranium, midface, 0.03);
@@ -686,7 +686,7 @@ fn label_faces(
 /// The region of a skin point of the template (also used by the capture's hair and shading).
 pub fn classify_skin_point(c: Vec3, lm: &Landmarks) -> Region {
     let (ax, y, z) = (c.x.abs(), c.y, c.z);
-    if ax < lm.mouth_half_width + 0.003 && (y - lm.mouth_y).abs() < 0.0125 && z > 0.07 {
+    if ax < lm.mouth_half_width + 0.003 && (y - lm.mouth_y).abs() < 0.0125 && z > 0.065 {
         Region::Lips
     } else if ax > 0.064 && (-0.03..0.04).contains(&y) && (-0.035..0.012).contains(&z) {
         Region::Ears
@@ -729,7 +729,15 @@ mod tests {
         assert!((0.14..0.19).contains(&size.x), "width {}", size.x);
         assert!((0.19..0.25).contains(&size.z), "depth {}", size.z);
         assert!(hi.y > 0.10 && lo.y < -0.18, "{lo} {hi}");
-        for r in [Region::Face, Region::Lips, Region::MouthInterior, Region::Ears, Region::Scalp, Region::BackOfHead, Region::Neck] {
+        for r in [
+            Region::Face,
+            Region::Lips,
+            Region::MouthInterior,
+            Region::Ears,
+            Region::Scalp,
+            Region::BackOfHead,
+            Region::Neck,
+        ] {
             assert!(a.face_regions.contains(&r), "no {r:?} faces");
         }
     }

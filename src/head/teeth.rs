@@ -56,10 +56,8 @@ pub fn add_teeth(a: &mut ModelArrays, upper: &[u32; RING], lower: &[u32; RING]) 
         .flat_map(|row| row.iter().copied().chain(std::iter::repeat_n(0.0, TEETH_VERTICES)))
         .collect();
     for t in 0..TEETH_VERTICES {
-        let upper_row = matches!(
-            t / RING,
-            row::UPPER_ROOT | row::UPPER_EDGE | row::UPPER_ROOT_BACK | row::UPPER_EDGE_BACK
-        );
+        let upper_row =
+            matches!(t / RING, row::UPPER_ROOT | row::UPPER_EDGE | row::UPPER_ROOT_BACK | row::UPPER_EDGE_BACK);
         let mut w = [0.0f32; NUM_JOINTS];
         w[if upper_row { 1 } else { 2 }] = 1.0;
         a.weights.extend_from_slice(&w);
@@ -77,12 +75,7 @@ pub fn add_teeth(a: &mut ModelArrays, upper: &[u32; RING], lower: &[u32; RING]) 
 }
 
 /// Appends per-component columns for the new vertices to a component-major [K][V·3] array.
-fn extend_components(
-    data: &[f32],
-    count: usize,
-    v0: usize,
-    new_cols: impl Fn(usize, &[f32]) -> Vec<f32>,
-) -> Vec<f32> {
+fn extend_components(data: &[f32], count: usize, v0: usize, new_cols: impl Fn(usize, &[f32]) -> Vec<f32>) -> Vec<f32> {
     if data.is_empty() || count == 0 {
         return data.to_vec();
     }

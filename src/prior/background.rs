@@ -9,7 +9,13 @@ use super::resize::resize_bilinear;
 use super::synthesis::SynthesisNetwork;
 
 /// The background feature image for ws [N, num_ws, w_dim] at `res` × `res`.
-pub fn background_features(net: &SynthesisNetwork, ws: Tensor<3>, res: usize, noise: NoiseMode, antialias: bool) -> Tensor<4> {
+pub fn background_features(
+    net: &SynthesisNetwork,
+    ws: Tensor<3>,
+    res: usize,
+    noise: NoiseMode,
+    antialias: bool,
+) -> Tensor<4> {
     let [n, _, wd] = ws.dims();
     let k = net.num_ws();
     let bcg = net.forward(ws.narrow(1, 0, k).reshape([n, k, wd]), noise);

@@ -54,12 +54,15 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 fn timed<F: FnMut()>(runs: usize, mut f: F) -> f64 {
     f();
-    median((0..runs.max(1)).map(|_| {
-        let t = Instant::now();
-        f();
-        t.elapsed().as_secs_f64()
-    })
-    .collect())
+    median(
+        (0..runs.max(1))
+            .map(|_| {
+                let t = Instant::now();
+                f();
+                t.elapsed().as_secs_f64()
+            })
+            .collect(),
+    )
 }
 
 /// Peak resident set size of this process in MiB (Linux `VmHWM`), if known.
@@ -95,7 +98,10 @@ fn bench_tiny(path: &Path, device: &Device, backend: Backend, runs: usize) -> Re
         let out = g.synthesis(ws.clone(), c.clone(), &opts);
         let _ = out.image.into_data();
     });
-    println!("prior tiny  {backend:<7} forward, 3 views, nrr {:>3}: {:8.3} s", g.settings.neural_rendering_resolution, fwd);
+    println!(
+        "prior tiny  {backend:<7} forward, 3 views, nrr {:>3}: {:8.3} s",
+        g.settings.neural_rendering_resolution, fwd
+    );
 
     let ad = device.clone().autodiff();
     let mut g = Generator::from_weights(&weights, path, &ad)?;

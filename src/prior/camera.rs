@@ -28,7 +28,8 @@ pub fn look_at_pose(h: f32, v: f32, pivot: Vec3, radius: f32) -> Mat4 {
     let v = v.clamp(1e-5, std::f32::consts::PI - 1e-5);
     let phi = (1.0 - 2.0 * v / std::f32::consts::PI).clamp(-1.0, 1.0).acos();
     let theta = std::f32::consts::PI - h;
-    let origin = pivot + Vec3::new(radius * phi.sin() * theta.cos(), radius * phi.cos(), radius * phi.sin() * theta.sin());
+    let origin =
+        pivot + Vec3::new(radius * phi.sin() * theta.cos(), radius * phi.cos(), radius * phi.sin() * theta.sin());
     cam2world_look_at(origin, pivot)
 }
 

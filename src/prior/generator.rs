@@ -173,7 +173,13 @@ impl Generator {
     }
 
     /// [`Generator::synthesis`] from precomputed planes (several views of one w share one backbone pass).
-    pub fn render_planes(&self, planes: Tensor<4>, ws: Tensor<3>, c: Tensor<2>, opts: &SynthesisOptions) -> SynthesisOutput {
+    pub fn render_planes(
+        &self,
+        planes: Tensor<4>,
+        ws: Tensor<3>,
+        c: Tensor<2>,
+        opts: &SynthesisOptions,
+    ) -> SynthesisOutput {
         let mut rng = ChaCha8Rng::seed_from_u64(opts.seed);
         let res = opts.neural_rendering_resolution.unwrap_or(self.settings.neural_rendering_resolution);
         let [n, num_ws, wd] = ws.dims();
@@ -220,7 +226,7 @@ impl Generator {
 /// Camera labels [N, 25] → host rows.
 pub fn labels_to_host(c: Tensor<2>) -> Vec<Vec<f32>> {
     let [n, d] = c.dims();
-    let v = c.into_data().convert::<f32>().into_vec::<f32>().expect("f32 labels");
+    let v = c.into_data().convert::<f32>().try_into_vec::<f32>().expect("f32 labels");
     (0..n).map(|i| v[i * d..(i + 1) * d].to_vec()).collect()
 }
 
@@ -231,7 +237,7 @@ use super::layers::{EqLinear, SynthesisLayer};
 use super::synthesis::SynthesisBlock;
 
 fn grad_of<const D: usize>(p: &Param<Tensor<D>>, grads: &Gradients) -> Option<Vec<f32>> {
-    p.val().grad(grads).map(|g| g.into_data().convert::<f32>().into_vec::<f32>().expect("f32 grad"))
+    p.val().grad(grads).map(|g| g.into_data().convert::<f32>().try_into_vec::<f32>().expect("f32 grad"))
 }
 
 fn linear_grad(l: &EqLinear, leaf: &[&str], grads: &Gradients) -> Option<Vec<f32>> {

@@ -118,11 +118,7 @@ impl SynthesisLayer {
         let weight = self.weight.val();
         let dcoefs = demodulation_coefficients(&weight, &styles);
         let x = modulate_inputs(x, &styles);
-        let x = if self.up {
-            conv_up2(x, weight, &self.resample_filter)
-        } else {
-            conv_same(x, weight)
-        };
+        let x = if self.up { conv_up2(x, weight, &self.resample_filter) } else { conv_same(x, weight) };
         let [n, c, h, wd] = x.dims();
         let x = x * dcoefs.reshape([n, c, 1, 1]);
         let x = self.add_noise(x, noise, [n, h, wd]);
@@ -198,7 +194,8 @@ pub fn conv_same(x: Tensor<4>, weight: Tensor<4>) -> Tensor<4> {
 /// StyleGAN2's conv with up = 2 (3×3 kernel): transposed conv stride 2, then the FIR filter (gain 4) padded by 1.
 pub fn conv_up2(x: Tensor<4>, weight: Tensor<4>, filter: &Tensor<2>) -> Tensor<4> {
     let k = weight.dims()[2];
-    let y = conv_transpose2d(x, weight.swap_dims(0, 1), None, ConvTransposeOptions::new([2, 2], [0, 0], [0, 0], [1, 1], 1));
+    let y =
+        conv_transpose2d(x, weight.swap_dims(0, 1), None, ConvTransposeOptions::new([2, 2], [0, 0], [0, 0], [1, 1], 1));
     // The transposed output is 2H + k − 2; the 4-tap FIR with padding p gives 2H + k − 5 + 2p = 2H.
     fir_filter(y, filter, (5 - k) / 2)
 }

@@ -90,7 +90,13 @@ pub fn stratified_depths(s: &RenderSettings, sampling: Sampling, rng: &mut impl 
 }
 
 /// Importance depths of one ray from its coarse depths (S) and coarse weights (S − 1).
-pub fn importance_depths(depths: &[f32], weights: &[f32], n: usize, sampling: Sampling, rng: &mut impl Rng) -> Vec<f32> {
+pub fn importance_depths(
+    depths: &[f32],
+    weights: &[f32],
+    n: usize,
+    sampling: Sampling,
+    rng: &mut impl Rng,
+) -> Vec<f32> {
     let s = depths.len();
     // max_pool1d(k = 2, stride 1, pad 1) then avg_pool1d(k = 2, stride 1), + 0.01.
     let pooled: Vec<f32> = (0..s)
@@ -175,7 +181,7 @@ pub fn render(
         [n, r, sc],
         s,
     );
-    let w_host = w_coarse.into_data().convert::<f32>().into_vec::<f32>().expect("f32 weights");
+    let w_host = w_coarse.into_data().convert::<f32>().try_into_vec::<f32>().expect("f32 weights");
 
     let sf = s.depth_resolution_importance;
     let fine: Vec<f32> = (0..n * r)
@@ -289,7 +295,7 @@ fn march(
     let num = (weights.clone() * depths_mid).sum_dim(2).reshape([n, r, 1]);
     let depth = (num / total.clone().mask_fill(empty.clone(), 1.0)).mask_fill(empty, hi).clamp(lo, hi);
     let rgb = if settings.white_back { rgb + total.neg().add_scalar(1.0) } else { rgb };
-    (rgb.mul_scalar(2.0).sub_scalar(1.0), depth, weights)
+    (rgb, depth, weights)
 }
 
 /// Compositing weights w = α·T of intervals with densities σ [N, R, S−1, 1] (after the softplus) and lengths δ.

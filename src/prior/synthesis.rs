@@ -30,11 +30,8 @@ impl SynthesisBlock {
     /// Loads a block; `first` = starts from the constant (no conv0).
     pub fn load(l: &Loader, prefix: &str, first: bool, up: bool, conv_clamp: Option<f32>) -> Result<Self> {
         let constant = if first { Some(l.param(&format!("{prefix}.const"))?) } else { None };
-        let conv0 = if first {
-            None
-        } else {
-            Some(SynthesisLayer::load(l, &format!("{prefix}.conv0"), up, conv_clamp)?)
-        };
+        let conv0 =
+            if first { None } else { Some(SynthesisLayer::load(l, &format!("{prefix}.conv0"), up, conv_clamp)?) };
         Ok(Self {
             constant,
             conv0,
@@ -113,8 +110,7 @@ impl SynthesisNetwork {
     /// ws [N, ≥num_ws, w_dim] → image [N, img_channels, res, res].
     pub fn forward(&self, ws: Tensor<3>, noise: NoiseMode) -> Tensor<4> {
         let [n, _, wd] = ws.dims();
-        let rows: Vec<Tensor<2>> =
-            (0..self.num_ws()).map(|i| ws.clone().narrow(1, i, 1).reshape([n, wd])).collect();
+        let rows: Vec<Tensor<2>> = (0..self.num_ws()).map(|i| ws.clone().narrow(1, i, 1).reshape([n, wd])).collect();
         let mut x = None;
         let mut img = None;
         let mut w_idx = 0;

@@ -13,7 +13,6 @@
 //! backward with compare-and-swap float atomics), and an `Autodiff` arm whose backward returns the gradients with
 //! respect to the volume and the coordinates.
 
-use burn::backend::ops::FloatTensorOps;
 use burn::backend::{backend_extension, tensor::FloatTensor, Dispatch, TensorMetadata};
 use burn::prelude::*;
 use burn::tensor::TensorData;
@@ -22,6 +21,7 @@ use rayon::prelude::*;
 /// The three projections (grid order W, H, D) as indices into (x, y, z).
 pub const PLANE_AXES: [[usize; 3]; 3] = [[0, 1, 2], [0, 2, 1], [1, 2, 0]];
 
+#[allow(deprecated)]
 #[backend_extension(Cube, Flex, NdArray, Autodiff)]
 pub trait TrigridOps: burn::backend::Backend {
     /// planes [N·3, C, D, H, W], coords [N, M, 3] in [−1, 1] → mean plane features [N, M, C].
@@ -224,7 +224,7 @@ pub(crate) fn read_host<B: burn::backend::Backend>(t: FloatTensor<B>) -> (Vec<us
     let data = burn::tensor::try_read_sync(B::float_into_data(t))
         .expect("synchronous read-back is supported on native platforms")
         .expect("tensor read-back failed");
-    (shape, data.convert::<f32>().into_vec::<f32>().expect("f32 data"))
+    (shape, data.convert::<f32>().try_into_vec::<f32>().expect("f32 data"))
 }
 
 /// Uploads host f32 values as a backend tensor.
@@ -237,7 +237,10 @@ pub(crate) fn write_host<B: burn::backend::Backend>(
 }
 
 /// The host implementation for any backend (flex, ndarray; wgpu falls back to it only in tests of the fallback).
-pub(crate) fn host_forward<B: burn::backend::Backend>(planes: FloatTensor<B>, coords: FloatTensor<B>) -> FloatTensor<B> {
+pub(crate) fn host_forward<B: burn::backend::Backend>(
+    planes: FloatTensor<B>,
+    coords: FloatTensor<B>,
+) -> FloatTensor<B> {
     let device = planes.device();
     let (ps, pd) = read_host::<B>(planes);
     let (cs, cd) = read_host::<B>(coords);
@@ -273,6 +276,7 @@ impl TrigridOps for burn::backend::Flex {
     }
 }
 
+#[allow(deprecated)]
 impl TrigridOps for burn::backend::NdArray {
     fn trigrid_sample(planes: FloatTensor<Self>, coords: FloatTensor<Self>) -> FloatTensor<Self> {
         host_forward::<Self>(planes, coords)
@@ -353,5 +357,3 @@ fn constant_output<B: burn::backend::Backend, C: CheckpointStrategy>(
         OpsKind::UnTracked(prep) => prep.finish(out),
     }
 }
-
-

@@ -8,8 +8,8 @@
 use burn::backend::tensor::FloatTensor;
 use burn::backend::wgpu::{into_contiguous, CubeBackend, CubeTensor, KernelSource, SourceKernel, SourceTemplate};
 use burn::backend::TensorMetadata;
-use burn::tensor::Shape;
 use burn::tensor::DType;
+use burn::tensor::Shape;
 use cubecl::{prelude::KernelId, server::KernelArguments, CubeCount, CubeDim};
 
 use super::trigrid::{host_backward, host_forward, GridDims, TrigridOps};
@@ -104,13 +104,8 @@ impl TrigridOps for CubeBackend {
         let buffers = vec![coords.handle.clone(), grad.handle.clone(), gplanes.handle.clone(), inf.clone()];
         launch(&planes, pass, dims.n * dims.m * dims.c, buffers);
         let pass = Pass { name: "prior_trigrid_backward_coords", body: BACKWARD_COORDS };
-        let buffers = vec![
-            planes.handle.clone(),
-            coords.handle.clone(),
-            grad.handle.clone(),
-            gcoords.handle.clone(),
-            inf,
-        ];
+        let buffers =
+            vec![planes.handle.clone(), coords.handle.clone(), grad.handle.clone(), gcoords.handle.clone(), inf];
         launch(&planes, pass, dims.n * dims.m, buffers);
         (gplanes, gcoords)
     }

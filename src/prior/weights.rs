@@ -84,10 +84,7 @@ impl WeightMap {
             match self.tensors.get(name) {
                 None => return Err(input_error(path, format!("missing tensor {name} (expected shape {shape:?})"))),
                 Some(t) if !same_shape(&t.shape, shape) => {
-                    return Err(input_error(
-                        path,
-                        format!("tensor {name} has shape {:?}, expected {shape:?}", t.shape),
-                    ))
+                    return Err(input_error(path, format!("tensor {name} has shape {:?}, expected {shape:?}", t.shape)))
                 }
                 Some(t) if t.data.iter().any(|v| !v.is_finite()) => {
                     return Err(input_error(path, format!("tensor {name} holds non-finite values")))
@@ -159,7 +156,13 @@ pub fn resample_filter_4x4() -> [f32; 16] {
 }
 
 fn same_shape(got: &[usize], want: &[usize]) -> bool {
-    let squeeze = |s: &[usize]| -> Vec<usize> { if s.is_empty() { vec![1] } else { s.to_vec() } };
+    let squeeze = |s: &[usize]| -> Vec<usize> {
+        if s.is_empty() {
+            vec![1]
+        } else {
+            s.to_vec()
+        }
+    };
     squeeze(got) == squeeze(want)
 }
 
@@ -167,9 +170,9 @@ fn decode_f32(dtype: safetensors::Dtype, bytes: &[u8]) -> Option<Vec<f32>> {
     use safetensors::Dtype;
     match dtype {
         Dtype::F32 => Some(bytes.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect()),
-        Dtype::F64 => Some(
-            bytes.chunks_exact(8).map(|b| f64::from_le_bytes(b.try_into().expect("8 bytes")) as f32).collect(),
-        ),
+        Dtype::F64 => {
+            Some(bytes.chunks_exact(8).map(|b| f64::from_le_bytes(b.try_into().expect("8 bytes")) as f32).collect())
+        }
         Dtype::F16 => Some(bytes.chunks_exact(2).map(|b| f16_to_f32(u16::from_le_bytes([b[0], b[1]]))).collect()),
         Dtype::BF16 => Some(
             bytes.chunks_exact(2).map(|b| f32::from_bits((u16::from_le_bytes([b[0], b[1]]) as u32) << 16)).collect(),
@@ -360,7 +363,15 @@ impl Architecture {
     pub fn keys(&self) -> Vec<(String, Vec<usize>)> {
         let mut keys = Vec::new();
         let wd = self.w_dim;
-        mapping_keys(&mut keys, "backbone.mapping", self.z_dim, self.c_dim, self.embed_features, wd, self.mapping_layers);
+        mapping_keys(
+            &mut keys,
+            "backbone.mapping",
+            self.z_dim,
+            self.c_dim,
+            self.embed_features,
+            wd,
+            self.mapping_layers,
+        );
         synthesis_keys(&mut keys, "backbone.synthesis", &self.backbone, wd);
         if let Some(bcg) = &self.background {
             synthesis_keys(&mut keys, "bcg_synthesis", bcg, wd);
@@ -392,11 +403,7 @@ impl Architecture {
 
     /// Number of parameters (learnable tensors, buffers excluded).
     pub fn num_params(&self) -> usize {
-        self.keys()
-            .iter()
-            .filter(|(n, _)| !is_buffer(n))
-            .map(|(_, s)| s.iter().product::<usize>().max(1))
-            .sum()
+        self.keys().iter().filter(|(n, _)| !is_buffer(n)).map(|(_, s)| s.iter().product::<usize>().max(1)).sum()
     }
 }
 

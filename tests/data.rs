@@ -1,0 +1,208 @@
+//! Data tests: a tiny procedural capture read back through the dataset loader, and every bad-input case rejected
+//! with a message naming the offending file (exit code 2).
+
+use std::path::{Path, PathBuf};
+
+use avatarback::data::capture::{make_procedural_subject, CaptureConfig};
+use avatarback::data::npy::{read_npz, write_npz, NpyArray};
+use avatarback::data::{rig, Dataset, Split};
+use avatarback::error::exit_code;
+use avatarback::head::HeadModel;
+use burn::prelude::*;
+
+/// A tiny capture: 80×55 pixels, 3 timesteps (1 held out), 2 back views.
+fn tiny_capture(dir: &Path) -> PathBuf {
+    let out = dir.join("subject");
+    let cfg = CaptureConfig {
+        seed: 7,
+        scale: 0.1,
+        timesteps: 3,
+        test_timesteps: 1,
+        back_views: 2,
+        supersample: 2,
+        ..CaptureConfig::default()
+    };
+    let summary = make_procedural_subject(&cfg, &out).expect("capture");
+    assert_eq!((summary.width, summary.height), (80, 55));
+    out
+}
+
+#[test]
+fn capture_then_read_round_trips() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = tiny_capture(dir.path());
+    let train = Dataset::load(&root, Split::Train).unwrap();
+    let val = Dataset::load(&root, Split::Val).unwrap();
+    let test = Dataset::load(&root, Split::Test).unwrap();
+    let back = Dataset::load(&root, Split::Back).unwrap();
+    assert_eq!(train.len(), 2 * 15);
+    assert_eq!(val.len(), 2);
+    assert_eq!(test.len(), 16);
+    assert_eq!(back.len(), 3 * 2);
+    assert_eq!(train.timesteps(), vec![0, 1]);
+    assert_eq!(test.timesteps(), vec![2]);
+    assert_eq!(val.camera_indices(), vec![rig::VALIDATION_CAMERA]);
+    assert!(!train.camera_indices().contains(&rig::VALIDATION_CAMERA));
+    assert_eq!(back.camera_indices(), vec![16, 17]);
+
+    // Cameras come back as the rig made them.
+    let rig_cams = rig::front_rig(0.1);
+    for f in &train.frames {
+        let want = rig_cams[f.camera_index];
+        assert!(f.camera.world_to_camera.abs_diff_eq(want.world_to_camera, 1e-4));
+        assert!((f.camera.fx - want.fx).abs() < 1e-3);
+    }
+    // Back views are behind the head (azimuth 90°–270°: camera z ≤ 0 up to rounding).
+    assert!(back.frames.iter().all(|f| f.camera.center().z < 0.01));
+
+    // Images: white background, a foreground in the middle, a mask in [0,1] that agrees with the image.
+    let img = val.image(0).unwrap();
+    assert_eq!((img.width, img.height), (80, 55));
+    let px = |x: usize, y: usize| &img.rgb[(y * 80 + x) * 3..(y * 80 + x) * 3 + 3];
+    assert!(px(0, 0).iter().all(|&v| v > 0.99), "corner should be white: {:?}", px(0, 0));
+    assert!(img.mask[0] < 0.01 && img.mask[27 * 80 + 40] > 0.99);
+    assert!(px(40, 27).iter().any(|&v| v < 0.95));
+    assert!(img.mask.iter().all(|m| (0.0..=1.0).contains(m)));
+    let t = img.rgb_tensor(&Device::flex());
+    assert_eq!(t.dims(), [55, 80, 3]);
+
+    // FLAME parameters: one file per timestep, the procedural model's sizes, usable by the head model.
+    let head = HeadModel::procedural(&Device::flex());
+    assert_eq!(train.flame_params.len(), 2);
+    let p0 = &train.flame_params[&0];
+    assert_eq!((p0.shape.len(), p0.expr.len()), (head.n_shape(), head.n_expr()));
+    assert_eq!(p0.static_offset.len(), head.num_vertices() * 3);
+    let params = head.params_from_flame(&[p0]).unwrap();
+    assert_eq!(head.forward(&params).dims(), [1, head.num_vertices(), 3]);
+    let canonical = train.canonical.as_ref().expect("canonical_flame_param.npz");
+    assert_eq!(canonical.jaw_pose, [0.3, 0.0, 0.0]);
+    assert_eq!(canonical.shape, p0.shape);
+    // The npz keys and shapes are VHAP's.
+    let npz = read_npz(&root.join("flame_param/00000.npz")).unwrap();
+    assert_eq!(npz["expr"].shape, vec![1, head.n_expr()]);
+    assert_eq!(npz["eyes_pose"].shape, vec![1, 6]);
+    assert_eq!(npz["static_offset"].shape, vec![1, head.num_vertices(), 3]);
+    assert_eq!(npz["shape"].shape, vec![head.n_shape()]);
+}
+
+/// Runs `f` on a fresh copy of the capture and returns the error message of loading `split` afterwards.
+fn broken(src: &Path, split: Split, f: impl FnOnce(&Path)) -> (String, i32) {
+    let dir = tempfile::tempdir().unwrap();
+    let dst = dir.path().join("copy");
+    copy_dir(src, &dst);
+    f(&dst);
+    let err = Dataset::load(&dst, split).expect_err("loading should fail");
+    (format!("{err:#}"), exit_code(&err))
+}
+
+fn copy_dir(src: &Path, dst: &Path) {
+    std::fs::create_dir_all(dst).unwrap();
+    for entry in std::fs::read_dir(src).unwrap() {
+        let entry = entry.unwrap();
+        let to = dst.join(entry.file_name());
+        if entry.file_type().unwrap().is_dir() {
+            copy_dir(&entry.path(), &to);
+        } else {
+            std::fs::copy(entry.path(), to).unwrap();
+        }
+    }
+}
+
+fn edit_json(path: &Path, edit: impl FnOnce(&mut serde_json::Value)) {
+    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    edit(&mut v);
+    std::fs::write(path, serde_json::to_string(&v).unwrap()).unwrap();
+}
+
+#[test]
+fn every_bad_input_is_rejected_naming_the_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let root = tiny_capture(dir.path());
+    let val_json = |d: &Path| d.join("transforms_val.json");
+
+    // A path that escapes the dataset folder.
+    let (msg, code) = broken(&root, Split::Val, |d| {
+        edit_json(&val_json(d), |v| v["frames"][0]["file_path"] = "../../etc/passwd".into())
+    });
+    assert!(msg.contains("transforms_val.json") && msg.contains("escapes"), "{msg}");
+    assert_eq!(code, 2);
+    // An absolute path.
+    let (msg, _) = broken(&root, Split::Val, |d| {
+        edit_json(&val_json(d), |v| v["frames"][0]["fg_mask_path"] = "/tmp/mask.png".into())
+    });
+    assert!(msg.contains("absolute"), "{msg}");
+    // A missing image.
+    let (msg, code) = broken(&root, Split::Val, |d| std::fs::remove_file(d.join("images/00000_08.png")).unwrap());
+    assert!(msg.contains("00000_08.png") && msg.contains("missing"), "{msg}");
+    assert_eq!(code, 2);
+    // A size mismatch between the JSON and the image.
+    let (msg, _) = broken(&root, Split::Val, |d| edit_json(&val_json(d), |v| v["frames"][0]["w"] = 81.into()));
+    assert!(msg.contains("00000_08.png") && msg.contains("80x55"), "{msg}");
+    // A mask of the wrong size.
+    let (msg, _) =
+        broken(&root, Split::Val, |d| image::GrayImage::new(10, 10).save(d.join("fg_masks/00000_08.png")).unwrap());
+    assert!(msg.contains("fg_masks/00000_08.png") && msg.contains("10x10"), "{msg}");
+    // Malformed JSON.
+    let (msg, code) = broken(&root, Split::Val, |d| std::fs::write(val_json(d), "{\"frames\": [").unwrap());
+    assert!(msg.contains("transforms_val.json") && msg.contains("malformed"), "{msg}");
+    assert_eq!(code, 2);
+    // A missing split file.
+    let (msg, _) = broken(&root, Split::Val, |d| std::fs::remove_file(val_json(d)).unwrap());
+    assert!(msg.contains("transforms_val.json"), "{msg}");
+    // A malformed npz (not a zip at all) and one missing a key.
+    let (msg, code) =
+        broken(&root, Split::Val, |d| std::fs::write(d.join("flame_param/00000.npz"), b"garbage").unwrap());
+    assert!(msg.contains("flame_param/00000.npz") && msg.contains("npz"), "{msg}");
+    assert_eq!(code, 2);
+    let (msg, _) = broken(&root, Split::Val, |d| {
+        let p = d.join("flame_param/00001.npz");
+        let mut npz = read_npz(&p).unwrap();
+        npz.remove("jaw_pose");
+        write_npz(&p, &npz).unwrap();
+    });
+    assert!(msg.contains("00001.npz") && msg.contains("jaw_pose"), "{msg}");
+    // A wrongly shaped parameter.
+    let (msg, _) = broken(&root, Split::Val, |d| {
+        let p = d.join("flame_param/00001.npz");
+        let mut npz = read_npz(&p).unwrap();
+        npz.insert("eyes_pose".into(), NpyArray::f32(&[1, 3], vec![0.0; 3]));
+        write_npz(&p, &npz).unwrap();
+    });
+    assert!(msg.contains("00001.npz") && msg.contains("eyes_pose"), "{msg}");
+    // A NaN parameter.
+    let (msg, code) = broken(&root, Split::Val, |d| {
+        let p = d.join("flame_param/00000.npz");
+        let mut npz = read_npz(&p).unwrap();
+        npz.insert("expr".into(), NpyArray::f32(&[1, 2], vec![0.0, f32::NAN]));
+        write_npz(&p, &npz).unwrap();
+    });
+    assert!(msg.contains("00000.npz") && msg.contains("NaN"), "{msg}");
+    assert_eq!(code, 2);
+    // A singular camera.
+    let (msg, _) = broken(&root, Split::Val, |d| {
+        edit_json(&val_json(d), |v| {
+            v["frames"][0]["transform_matrix"] = serde_json::to_value([[0.0f32; 4]; 4]).unwrap()
+        })
+    });
+    assert!(msg.contains("transforms_val.json") && msg.contains("invertible"), "{msg}");
+}
+
+#[test]
+fn a_union_folder_may_refer_to_sibling_sequences() {
+    // GaussianAvatars UNION folders list their sequences and use ../<sequence>/… paths.
+    let dir = tempfile::tempdir().unwrap();
+    let seq = tiny_capture(dir.path());
+    let union = dir.path().join("UNION_subject");
+    std::fs::create_dir_all(&union).unwrap();
+    std::fs::write(union.join("sequences_trainval.txt"), "subject\n").unwrap();
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(seq.join("transforms_val.json")).unwrap()).unwrap();
+    for f in v["frames"].as_array_mut().unwrap() {
+        for key in ["file_path", "fg_mask_path", "flame_param_path"] {
+            f[key] = format!("../subject/{}", f[key].as_str().unwrap()).into();
+        }
+    }
+    std::fs::write(union.join("transforms_val.json"), v.to_string()).unwrap();
+    let ds = Dataset::load(&union, Split::Val).unwrap();
+    assert_eq!(ds.len(), 2);
+}
