@@ -8,7 +8,6 @@
 
 use burn::prelude::*;
 
-
 /// The backends the user can select.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]

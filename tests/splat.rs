@@ -35,8 +35,13 @@ fn load_fixture(name: &str) -> Fixture {
 }
 
 fn fixture_camera() -> Camera {
-    let c2w = Mat4::from_cols_array_2d(&[[1.0, 0.0, 0.0, 0.123], [0.0, -1.0, 0.0, 0.456], [0.0, 0.0, -1.0, -8.0], [0.0, 0.0, 0.0, 1.0]])
-        .transpose();
+    let c2w = Mat4::from_cols_array_2d(&[
+        [1.0, 0.0, 0.0, 0.123],
+        [0.0, -1.0, 0.0, 0.456],
+        [0.0, 0.0, -1.0, -8.0],
+        [0.0, 0.0, 0.0, 1.0],
+    ])
+    .transpose();
     Camera::from_c2w_opengl(c2w, 123, 82, 61.5, 61.5, 61.5, 41.0).unwrap()
 }
 
@@ -53,7 +58,13 @@ fn host(cloud: &GaussianCloud, bg: [f32; 3]) -> HostSplats {
 }
 
 /// Renders through the public API on `device`; returns [H,W,5] (rgb, alpha, depth) and radii.
-fn render_on(device: &Device, cloud: &GaussianCloud, cam: &Camera, bg: [f32; 3], opts: &RenderOptions) -> (Vec<f32>, Vec<f32>) {
+fn render_on(
+    device: &Device,
+    cloud: &GaussianCloud,
+    cam: &Camera,
+    bg: [f32; 3],
+    opts: &RenderOptions,
+) -> (Vec<f32>, Vec<f32>) {
     let g = cloud.to_gaussians(device);
     let out = splat::render(&g, cam, Tensor::<1>::from_floats(bg, device), opts, None);
     let rgb = out.rgb.into_data().convert::<f32>().into_vec::<f32>().unwrap();
@@ -269,7 +280,8 @@ fn finite_difference_check(backend: &dyn Gradients, label: &str) {
         param_mut(&mut c, &mut b, name)[i] += delta;
         render(&c, b)
     };
-    let sizes: Vec<(&str, usize)> = PARAMS.iter().map(|n| (*n, param_mut(&mut cloud.clone(), &mut bg.clone(), n).len())).collect();
+    let sizes: Vec<(&str, usize)> =
+        PARAMS.iter().map(|n| (*n, param_mut(&mut cloud.clone(), &mut bg.clone(), n).len())).collect();
     // Four-point central differences (error O(eps⁴)), so eps can be large enough to keep f32 rounding noise of
     // the image small.
     let steps = [2.0 * eps, eps, -eps, -2.0 * eps];

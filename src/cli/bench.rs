@@ -63,7 +63,10 @@ fn run_render(args: RenderArgs) -> Result<()> {
             scenes.push((p.display().to_string(), ply::read_ply(p)?));
         }
     }
-    println!("{:<24} {:>8} {:>10} {:>12} {:>14} {:>10} {:>14}", "scene", "device", "N", "fwd ms", "fwd+bwd ms", "peak MB", "Geval/s");
+    println!(
+        "{:<24} {:>8} {:>10} {:>12} {:>14} {:>10} {:>14}",
+        "scene", "device", "N", "fwd ms", "fwd+bwd ms", "peak MB", "Geval/s"
+    );
     let mut results = Vec::new();
     for backend in &args.device {
         let dev = device::open(*backend)?;

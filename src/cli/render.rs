@@ -62,7 +62,8 @@ struct CameraFile {
 /// Reads a camera JSON file, with errors naming the file.
 pub fn read_camera_file(path: &Path) -> Result<(splat::Camera, Option<[f32; 3]>)> {
     let text = std::fs::read_to_string(path).map_err(|e| input_error(path, format!("cannot read: {e}")))?;
-    let file: CameraFile = serde_json::from_str(&text).map_err(|e| input_error(path, format!("bad camera JSON: {e}")))?;
+    let file: CameraFile =
+        serde_json::from_str(&text).map_err(|e| input_error(path, format!("bad camera JSON: {e}")))?;
     let cam = file.frame.to_camera().map_err(|e| input_error(path, e))?;
     Ok((cam, file.background))
 }
@@ -84,8 +85,11 @@ pub fn run(args: Args) -> Result<()> {
     let alpha: Vec<f32> = out.alpha.into_data().convert::<f32>().into_vec().expect("f32 alpha");
     crate::splat::image_io::write_rgb_png(&args.out, &rgb, w, h)?;
     if let Some(raw) = &args.raw {
-        crate::splat::image_io::write_raw_safetensors(raw, &[("rgb", &rgb, vec![h as usize, w as usize, 3]), ("alpha", &alpha, vec![h as usize, w as usize])])
-            .with_context(|| format!("cannot write {}", raw.display()))?;
+        crate::splat::image_io::write_raw_safetensors(
+            raw,
+            &[("rgb", &rgb, vec![h as usize, w as usize, 3]), ("alpha", &alpha, vec![h as usize, w as usize])],
+        )
+        .with_context(|| format!("cannot write {}", raw.display()))?;
     }
     println!("rendered {} Gaussians to {} ({w}x{h})", cloud.len(), args.out.display());
     Ok(())

@@ -51,12 +51,8 @@ impl Camera {
         let y = z.cross(x);
         let rot = Mat3::from_cols(x, y, z).transpose();
         let t = -(rot * eye);
-        let world_to_camera = Mat4::from_cols(
-            rot.x_axis.extend(0.0),
-            rot.y_axis.extend(0.0),
-            rot.z_axis.extend(0.0),
-            t.extend(1.0),
-        );
+        let world_to_camera =
+            Mat4::from_cols(rot.x_axis.extend(0.0), rot.y_axis.extend(0.0), rot.z_axis.extend(0.0), t.extend(1.0));
         Self { width, height, fx, fy, cx: width as f32 / 2.0, cy: height as f32 / 2.0, world_to_camera }
     }
 

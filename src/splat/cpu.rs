@@ -7,8 +7,8 @@
 //! splat in intersection order — a fixed order, so outputs and gradients are bitwise identical whatever the
 //! number of threads.
 
-use burn::backend::{read_sync, ops::FloatTensorOps, ops::IntTensorOps, Backend, TensorMetadata};
 use burn::backend::tensor::{FloatTensor, IntTensor};
+use burn::backend::{ops::FloatTensorOps, ops::IntTensorOps, read_sync, Backend, TensorMetadata};
 use burn::prelude::TensorData;
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
@@ -89,21 +89,67 @@ pub fn project_all(splats: &HostSplats, setup: &RenderSetup) -> Vec<Option<Proje
     (0..splats.len()).into_par_iter().map(|i| math::project(&splats.params(i), setup)).collect()
 }
 
+/// The largest Gaussian power σ at which a splat of opacity `opacity` can still pass the alpha cut-off, with a
+/// small margin so that this pre-test never disagrees with the exact one. Negative: the splat never passes.
+fn max_power(opacity: f32, band: f32) -> f32 {
+    let lowest = if band > 0.0 { math::ALPHA_THRESHOLD - band } else { math::ALPHA_THRESHOLD };
+    if opacity > lowest {
+        (opacity / lowest).ln() + 1e-3
+    } else {
+        -1.0
+    }
+}
+
+/// The minimum of σ(μ₂ − p) over pixel centres p in the tile rectangle [x0, x1) × [y0, y1) (pixels), for the
+/// positive-definite conic: 0 when μ₂ is inside, else the minimum over the four edges.
+fn min_power_over_tile(xy: Vec2, conic: [f32; 3], x0: f32, x1: f32, y0: f32, y1: f32) -> f32 {
+    let (dx_lo, dx_hi) = (xy.x - (x1 - 0.5), xy.x - (x0 + 0.5));
+    let (dy_lo, dy_hi) = (xy.y - (y1 - 0.5), xy.y - (y0 + 0.5));
+    if dx_lo <= 0.0 && dx_hi >= 0.0 && dy_lo <= 0.0 && dy_hi >= 0.0 {
+        return 0.0;
+    }
+    let [a, b, c] = conic;
+    let mut best = f32::INFINITY;
+    for dx in [dx_lo, dx_hi] {
+        let dy = (-b * dx / c).clamp(dy_lo, dy_hi);
+        best = best.min(math::gaussian_power(conic, dx, dy));
+    }
+    for dy in [dy_lo, dy_hi] {
+        let dx = (-b * dy / a).clamp(dx_lo, dx_hi);
+        best = best.min(math::gaussian_power(conic, dx, dy));
+    }
+    best
+}
+
 /// Emits and sorts the (tile, depth) intersections; returns the splat index per intersection and the tile offsets.
+/// A splat is emitted for each tile of its rectangle that it can reach with an alpha above the cut-off (an exact
+/// ellipse–rectangle test), which leaves the image unchanged and skips the tiles it cannot affect.
 pub fn sort_intersections(projected: &[Option<Projected>], setup: &RenderSetup) -> (Vec<u32>, Vec<u32>) {
     let (gw, gh) = setup.tile_grid();
-    let total: usize = projected.iter().flatten().map(|p| p.tile_count() as usize).sum();
-    let mut keys: Vec<(u64, u32)> = Vec::with_capacity(total);
-    for (i, p) in projected.iter().enumerate() {
-        let Some(p) = p else { continue };
-        let depth_bits = p.depth.to_bits() as u64;
-        for ty in p.rect[2]..p.rect[3] {
-            for tx in p.rect[0]..p.rect[1] {
-                let tile = (ty * gw + tx) as u64;
-                keys.push(((tile << 32) | depth_bits, i as u32));
+    let band = setup.options.smooth_cutoff;
+    let tile = TILE as f32;
+    let per_splat: Vec<Vec<(u64, u32)>> = projected
+        .par_iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let Some(p) = p else { return Vec::new() };
+            let depth_bits = p.depth.to_bits() as u64;
+            let limit = max_power(p.opacity, band);
+            let mut keys = Vec::with_capacity(p.tile_count() as usize);
+            for ty in p.rect[2]..p.rect[3] {
+                for tx in p.rect[0]..p.rect[1] {
+                    let (x0, y0) = (tx as f32 * tile, ty as f32 * tile);
+                    if min_power_over_tile(p.xy, p.conic, x0, x0 + tile, y0, y0 + tile) > limit {
+                        continue;
+                    }
+                    let tile_id = (ty * gw + tx) as u64;
+                    keys.push(((tile_id << 32) | depth_bits, i as u32));
+                }
             }
-        }
-    }
+            keys
+        })
+        .collect();
+    let mut keys: Vec<(u64, u32)> = per_splat.concat();
     keys.par_sort_unstable();
     let n_tiles = (gw * gh) as usize;
     let mut offsets = vec![0u32; n_tiles + 1];
@@ -124,13 +170,21 @@ struct LocalSplat {
     conic: [f32; 3],
     opacity: f32,
     color: [f32; 4],
+    /// σ above which the splat is certainly cut off (see [`max_power`]).
+    max_power: f32,
 }
 
-fn gather_tile(projected: &[f32], ids: &[u32]) -> Vec<LocalSplat> {
+fn gather_tile(projected: &[f32], ids: &[u32], band: f32) -> Vec<LocalSplat> {
     ids.iter()
         .map(|&id| {
             let p = &projected[id as usize * PROJ_STRIDE..(id as usize + 1) * PROJ_STRIDE];
-            LocalSplat { xy: Vec2::new(p[0], p[1]), conic: [p[2], p[3], p[4]], opacity: p[5], color: [p[6], p[7], p[8], p[9]] }
+            LocalSplat {
+                xy: Vec2::new(p[0], p[1]),
+                conic: [p[2], p[3], p[4]],
+                opacity: p[5],
+                color: [p[6], p[7], p[8], p[9]],
+                max_power: max_power(p[5], band),
+            }
         })
         .collect()
 }
@@ -149,7 +203,7 @@ fn splat_alpha(s: &LocalSplat, p: Vec2, max_alpha: f32, band: f32) -> Option<(f3
     let dx = s.xy.x - p.x;
     let dy = s.xy.y - p.y;
     let sigma = math::gaussian_power(s.conic, dx, dy);
-    if !(sigma >= 0.0) {
+    if !(sigma >= 0.0 && sigma <= s.max_power) {
         return None;
     }
     let g = (-sigma).exp();
@@ -185,11 +239,7 @@ fn composite_pixel(local: &[LocalSplat], start: u32, p: Vec2, bg: [f32; 3], setu
         t = t_next;
         last = start + j as u32 + 1;
     }
-    PixelOut {
-        rgbad: [acc[0] + t * bg[0], acc[1] + t * bg[1], acc[2] + t * bg[2], 1.0 - t, acc[3]],
-        final_t: t,
-        last,
-    }
+    PixelOut { rgbad: [acc[0] + t * bg[0], acc[1] + t * bg[1], acc[2] + t * bg[2], 1.0 - t, acc[3]], final_t: t, last }
 }
 
 /// Composites every tile; fills the image, final transmittance and last-contributor buffers.
@@ -206,7 +256,7 @@ pub fn rasterize_forward(
         .into_par_iter()
         .map(|t| {
             let (start, end) = (tile_offsets[t], tile_offsets[t + 1]);
-            let local = gather_tile(projected, &isect_ids[start as usize..end as usize]);
+            let local = gather_tile(projected, &isect_ids[start as usize..end as usize], setup.options.smooth_cutoff);
             let (x0, y0, x1, y1) = tile_pixels(t, setup);
             let mut out = Vec::with_capacity(((x1 - x0) * (y1 - y0)) as usize);
             for y in y0..y1 {
@@ -229,10 +279,21 @@ pub fn rasterize_forward(
     (image, final_t, last)
 }
 
+/// Prints the time since `start` under `label` when `AVATARBACK_PROFILE` is set, and restarts the clock.
+fn stage(label: &str, start: &mut std::time::Instant) {
+    if std::env::var_os("AVATARBACK_PROFILE").is_some() {
+        eprintln!("splat cpu {label}: {:.1} ms", start.elapsed().as_secs_f64() * 1e3);
+    }
+    *start = std::time::Instant::now();
+}
+
 /// Full CPU forward on host data.
 pub fn forward_host(splats: &HostSplats, setup: &RenderSetup) -> HostForward {
+    let mut clock = std::time::Instant::now();
     let projected = project_all(splats, setup);
+    stage("project", &mut clock);
     let (isect_ids, tile_offsets) = sort_intersections(&projected, setup);
+    stage("sort", &mut clock);
     let mut packed = vec![0.0f32; splats.len() * PROJ_STRIDE];
     let mut radii = vec![0.0f32; splats.len()];
     for (i, p) in projected.iter().enumerate() {
@@ -242,6 +303,7 @@ pub fn forward_host(splats: &HostSplats, setup: &RenderSetup) -> HostForward {
         }
     }
     let (image, final_t, last) = rasterize_forward(&packed, &isect_ids, &tile_offsets, splats.background, setup);
+    stage("rasterize", &mut clock);
     HostForward { image, radii, projected: packed, isect_ids, tile_offsets, final_t, last }
 }
 
@@ -256,7 +318,7 @@ fn backward_tile(
     let opts = &setup.options;
     let w = setup.camera.width as usize;
     let (start, end) = (fwd.tile_offsets[t] as usize, fwd.tile_offsets[t + 1] as usize);
-    let local = gather_tile(&fwd.projected, &fwd.isect_ids[start..end]);
+    let local = gather_tile(&fwd.projected, &fwd.isect_ids[start..end], opts.smooth_cutoff);
     let mut grads = vec![0.0f32; local.len() * RASTER_GRAD_STRIDE];
     let mut d_bg = [0.0f32; 3];
     let (x0, y0, x1, y1) = tile_pixels(t, setup);
@@ -277,8 +339,7 @@ fn backward_tile(
             let last = fwd.last[pix] as usize;
             for j in (0..last.saturating_sub(start)).rev() {
                 let s = &local[j];
-                let Some((alpha, d_raw, gauss, dx, dy)) = splat_alpha(s, p, opts.max_alpha, opts.smooth_cutoff)
-                else {
+                let Some((alpha, d_raw, gauss, dx, dy)) = splat_alpha(s, p, opts.max_alpha, opts.smooth_cutoff) else {
                     continue;
                 };
                 let one_minus = 1.0 - alpha;
@@ -316,12 +377,12 @@ fn backward_tile(
 /// Full CPU backward on host data.
 pub fn backward_host(splats: &HostSplats, fwd: &HostForward, grad_image: &[f32], setup: &RenderSetup) -> HostGrads {
     let n = splats.len();
+    let mut clock = std::time::Instant::now();
     let n_tiles = fwd.tile_offsets.len() - 1;
-    let per_tile: Vec<(Vec<f32>, [f32; 3])> = (0..n_tiles)
-        .into_par_iter()
-        .map(|t| backward_tile(t, fwd, grad_image, splats.background, setup))
-        .collect();
+    let per_tile: Vec<(Vec<f32>, [f32; 3])> =
+        (0..n_tiles).into_par_iter().map(|t| backward_tile(t, fwd, grad_image, splats.background, setup)).collect();
 
+    stage("rasterize backward", &mut clock);
     // Reduce per splat in intersection order (deterministic).
     let mut raster = vec![0.0f32; n * RASTER_GRAD_STRIDE];
     let mut background = [0.0f32; 3];
@@ -338,6 +399,7 @@ pub fn backward_host(splats: &HostSplats, fwd: &HostForward, grad_image: &[f32],
         }
     }
 
+    stage("reduce", &mut clock);
     let k3 = splats.k * 3;
     let (half_w, half_h) = (setup.camera.width as f32 * 0.5, setup.camera.height as f32 * 0.5);
     let per_splat: Vec<(ParamGrads, Vec<f32>, f32)> = (0..n)
@@ -371,6 +433,7 @@ pub fn backward_host(splats: &HostSplats, fwd: &HostForward, grad_image: &[f32],
         out.sh.extend_from_slice(&d_sh);
         out.probe.push(probe);
     }
+    stage("project backward", &mut clock);
     out
 }
 
@@ -412,11 +475,13 @@ pub fn read_inputs<B: Backend>(inputs: SplatInputs<B>, sh_coeffs: usize) -> Host
 /// The op's forward on a CPU backend.
 pub fn forward<B: Backend>(inputs: SplatInputs<B>, setup: &RenderSetup) -> SplatState<B> {
     let device = inputs.means.device();
+    let mut clock = std::time::Instant::now();
     let host = read_inputs::<B>(inputs, setup.sh_coeffs);
+    stage("read inputs", &mut clock);
     let f = forward_host(&host, setup);
     let (w, h) = (setup.camera.width as usize, setup.camera.height as usize);
     let n = host.len();
-    SplatState {
+    let state = SplatState {
         image: floats::<B>(f.image, vec![h, w, OUT_CHANNELS], &device),
         radii: floats::<B>(f.radii, vec![n], &device),
         projected: floats::<B>(f.projected, vec![n, PROJ_STRIDE], &device),
@@ -424,7 +489,9 @@ pub fn forward<B: Backend>(inputs: SplatInputs<B>, setup: &RenderSetup) -> Splat
         tile_offsets: ints::<B>(f.tile_offsets, &device),
         final_t: floats::<B>(f.final_t, vec![h * w], &device),
         last: ints::<B>(f.last, &device),
-    }
+    };
+    stage("write outputs", &mut clock);
+    state
 }
 
 /// The op's backward on a CPU backend.

@@ -21,8 +21,12 @@ pub fn write_raw_safetensors(path: &Path, tensors: &[(&str, &[f32], Vec<usize>)]
     let views: Vec<(String, safetensors::tensor::TensorView<'_>)> = tensors
         .iter()
         .map(|(name, data, shape)| {
-            let view = safetensors::tensor::TensorView::new(safetensors::Dtype::F32, shape.clone(), bytemuck::cast_slice(data))
-                .map_err(|e| anyhow::anyhow!("tensor {name}: {e}"))?;
+            let view = safetensors::tensor::TensorView::new(
+                safetensors::Dtype::F32,
+                shape.clone(),
+                bytemuck::cast_slice(data),
+            )
+            .map_err(|e| anyhow::anyhow!("tensor {name}: {e}"))?;
             Ok((name.to_string(), view))
         })
         .collect::<Result<_>>()?;

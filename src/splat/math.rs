@@ -22,7 +22,8 @@ pub const T_STOP: f32 = 1e-4;
 pub const SH_C0: f32 = 0.282_094_8;
 pub const SH_C1: f32 = 0.488_602_5;
 pub const SH_C2: [f32; 5] = [1.092_548_5, -1.092_548_5, 0.315_391_57, -1.092_548_5, 0.546_274_2];
-pub const SH_C3: [f32; 7] = [-0.590_043_6, 2.890_611_4, -0.457_045_8, 0.373_176_33, -0.457_045_8, 1.445_305_7, -0.590_043_6];
+pub const SH_C3: [f32; 7] =
+    [-0.590_043_6, 2.890_611_4, -0.457_045_8, 0.373_176_33, -0.457_045_8, 1.445_305_7, -0.590_043_6];
 
 /// One splat's parameters as stored (pre-activation).
 #[derive(Debug, Clone, Copy)]
@@ -133,7 +134,8 @@ pub fn quat_to_rotmat_vjp(q: [f32; 4], g: &Mat3) -> [f32; 4] {
     let gm = |i, j| at(g, i, j);
     let dw = 2.0 * (-z * gm(0, 1) + y * gm(0, 2) + z * gm(1, 0) - x * gm(1, 2) - y * gm(2, 0) + x * gm(2, 1));
     let dx = 2.0
-        * (y * gm(0, 1) + z * gm(0, 2) + y * gm(1, 0) - 2.0 * x * gm(1, 1) - w * gm(1, 2) + z * gm(2, 0)
+        * (y * gm(0, 1) + z * gm(0, 2) + y * gm(1, 0) - 2.0 * x * gm(1, 1) - w * gm(1, 2)
+            + z * gm(2, 0)
             + w * gm(2, 1)
             - 2.0 * x * gm(2, 2));
     let dy = 2.0

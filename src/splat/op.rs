@@ -13,8 +13,8 @@ use burn::backend::autodiff::{
     ops::{Backward, Ops, OpsKind},
     Autodiff,
 };
-use burn::backend::AutodiffBackend;
 use burn::backend::tensor::{FloatTensor, IntTensor};
+use burn::backend::AutodiffBackend;
 use burn::backend::{backend_extension, Dispatch, ExtensionType};
 use burn::prelude::*;
 

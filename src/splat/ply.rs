@@ -106,7 +106,8 @@ impl GaussianCloud {
 /// The property names of a PLY for SH degree `degree`, with or without a binding, in file order.
 pub fn property_names(degree: u32, binding: bool) -> Vec<String> {
     let k = ((degree + 1) * (degree + 1)) as usize;
-    let mut names: Vec<String> = ["x", "y", "z", "nx", "ny", "nz", "f_dc_0", "f_dc_1", "f_dc_2"].map(String::from).into();
+    let mut names: Vec<String> =
+        ["x", "y", "z", "nx", "ny", "nz", "f_dc_0", "f_dc_1", "f_dc_2"].map(String::from).into();
     names.extend((0..3 * (k - 1)).map(|i| format!("f_rest_{i}")));
     names.push("opacity".into());
     names.extend((0..3).map(|i| format!("scale_{i}")));
@@ -317,10 +318,15 @@ fn read_vertex_values(path: &Path, header: &Header, reader: &mut impl BufRead) -
                     .ok_or_else(|| input_error(path, format!("truncated body: {row} of {} vertices", vertex.count)))?;
                 let nums: Vec<&str> = line.split_whitespace().collect();
                 if nums.len() != stride {
-                    return Err(input_error(path, format!("vertex {row} has {} values, expected {stride}", nums.len())));
+                    return Err(input_error(
+                        path,
+                        format!("vertex {row} has {} values, expected {stride}", nums.len()),
+                    ));
                 }
                 for s in nums {
-                    values.push(s.parse::<f64>().map_err(|_| input_error(path, format!("vertex {row}: bad number `{s}`")))?);
+                    values.push(
+                        s.parse::<f64>().map_err(|_| input_error(path, format!("vertex {row}: bad number `{s}`")))?,
+                    );
                 }
             }
         }
@@ -333,7 +339,10 @@ fn read_vertex_values(path: &Path, header: &Header, reader: &mut impl BufRead) -
             let row_bytes: usize = vertex.props.iter().map(|p| p.1.size()).sum();
             let want = skip + vertex.count * row_bytes;
             let mut body = Vec::with_capacity(want);
-            reader.take(want as u64).read_to_end(&mut body).map_err(|e| input_error(path, format!("cannot read body: {e}")))?;
+            reader
+                .take(want as u64)
+                .read_to_end(&mut body)
+                .map_err(|e| input_error(path, format!("cannot read body: {e}")))?;
             if body.len() < want {
                 return Err(input_error(
                     path,
@@ -373,7 +382,9 @@ pub fn read_ply(path: &Path) -> Result<GaussianCloud> {
         other => return Err(input_error(path, format!("{other} f_rest_* properties; expected 0, 9, 24 or 45"))),
     };
     let k = ((degree + 1) * (degree + 1)) as usize;
-    let cols = |prefix: &str, count: usize| -> Result<Vec<usize>> { (0..count).map(|i| index(&format!("{prefix}{i}"))).collect() };
+    let cols = |prefix: &str, count: usize| -> Result<Vec<usize>> {
+        (0..count).map(|i| index(&format!("{prefix}{i}"))).collect()
+    };
     let pos = [index("x")?, index("y")?, index("z")?];
     let dc = cols("f_dc_", 3)?;
     let rest = cols("f_rest_", rest_count)?;

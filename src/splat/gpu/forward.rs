@@ -4,7 +4,9 @@ use burn::backend::wgpu::{into_contiguous, CubeBackend, CubeTensor};
 use burn::tensor::Shape;
 use cubecl::{CubeCount, CubeDim};
 
-use super::kernel::{self, cam_params, groups_1d, info_params, launch, scratch, upload, WgslPass, COMMON, F32, I32, TRACE};
+use super::kernel::{
+    self, cam_params, groups_1d, info_params, launch, scratch, upload, WgslPass, COMMON, F32, I32, TRACE,
+};
 use crate::splat::math::PROJ_STRIDE;
 use crate::splat::op::{RenderSetup, SplatInputs, SplatState};
 use crate::splat::OUT_CHANNELS;
@@ -33,7 +35,12 @@ pub(super) fn contiguous(inputs: SplatInputs<CubeBackend>) -> SplatInputs<CubeBa
     }
 }
 
-fn tensor(like: &CubeTensor, handle: cubecl::server::Handle, shape: Vec<usize>, dtype: burn::tensor::DType) -> CubeTensor {
+fn tensor(
+    like: &CubeTensor,
+    handle: cubecl::server::Handle,
+    shape: Vec<usize>,
+    dtype: burn::tensor::DType,
+) -> CubeTensor {
     CubeTensor::new_contiguous(like.client.clone(), like.device.clone(), Shape::from(shape), handle, dtype)
 }
 
@@ -106,7 +113,12 @@ pub fn forward(inputs: SplatInputs<CubeBackend>, setup: &RenderSetup) -> SplatSt
         while j > 0 {
             let step = upload(&client, &[k as u32, j as u32, sort_size as u32, 0]);
             let pass = WgslPass::new("splat_sort_step", SORT_STEP, &[], one_d());
-            launch(&client, pass, groups_1d(sort_size), vec![key_tile.clone(), key_depth.clone(), key_id.clone(), step]);
+            launch(
+                &client,
+                pass,
+                groups_1d(sort_size),
+                vec![key_tile.clone(), key_depth.clone(), key_id.clone(), step],
+            );
             j /= 2;
         }
         k *= 2;

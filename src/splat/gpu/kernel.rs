@@ -6,7 +6,7 @@
 
 use burn::backend::wgpu::{KernelSource, SourceKernel, SourceTemplate};
 use burn::tensor::DType;
-use cubecl::{prelude::KernelId, server::KernelArguments, server::Handle, CubeCount, CubeDim};
+use cubecl::{prelude::KernelId, server::Handle, server::KernelArguments, CubeCount, CubeDim};
 
 use crate::splat::op::{RadiusRule, RenderSetup, StopRule};
 
@@ -76,8 +76,30 @@ pub fn cam_params(setup: &RenderSetup) -> [f32; 24] {
     let row = |i: usize| [r.col(0)[i], r.col(1)[i], r.col(2)[i]];
     let [r0, r1, r2] = [row(0), row(1), row(2)];
     [
-        r0[0], r0[1], r0[2], r1[0], r1[1], r1[2], r2[0], r2[1], r2[2], t.x, t.y, t.z, c.fx, c.fy, c.cx, c.cy,
-        centre.x, centre.y, centre.z, o.near, o.far, o.eps2d, o.max_alpha, o.smooth_cutoff,
+        r0[0],
+        r0[1],
+        r0[2],
+        r1[0],
+        r1[1],
+        r1[2],
+        r2[0],
+        r2[1],
+        r2[2],
+        t.x,
+        t.y,
+        t.z,
+        c.fx,
+        c.fy,
+        c.cx,
+        c.cy,
+        centre.x,
+        centre.y,
+        centre.z,
+        o.near,
+        o.far,
+        o.eps2d,
+        o.max_alpha,
+        o.smooth_cutoff,
     ]
 }
 
