@@ -484,3 +484,99 @@ fn grad_probe_receives_the_screen_space_gradient_norm() {
     assert!(p.iter().all(|v| *v >= 0.0 && v.is_finite()));
     assert!(p.iter().any(|v| *v > 0.0));
 }
+
+// ---- the render command -------------------------------------------------------------------------------------------
+
+fn avatarback(args: &[&str]) -> (i32, String) {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_avatarback")).args(args).output().expect("run avatarback");
+    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
+    (out.status.code().unwrap_or(-1), stderr)
+}
+
+fn fixture_camera_json(dir: &std::path::Path, extra: &str) -> std::path::PathBuf {
+    let path = dir.join("camera.json");
+    let text = format!(
+        r#"{{"w": 123, "h": 82, "fl_x": 61.5, "fl_y": 61.5, "cx": 61.5, "cy": 41.0, {extra}
+            "transform_matrix": [[1,0,0,0.123],[0,-1,0,0.456],[0,0,-1,-8],[0,0,0,1]]}}"#
+    );
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+#[test]
+fn render_command_writes_png_and_raw() {
+    let dir = tempfile::tempdir().unwrap();
+    let ply_path = dir.path().join("scene.ply");
+    avatarback::splat::ply::write_ply(&ply_path, &load_fixture("basic_case").cloud).unwrap();
+    let cam = fixture_camera_json(dir.path(), r#""background": [0, 0, 0],"#);
+    let png = dir.path().join("out.png");
+    let raw = dir.path().join("out.safetensors");
+    let (code, err) = avatarback(&[
+        "render",
+        "--ply",
+        ply_path.to_str().unwrap(),
+        "--camera",
+        cam.to_str().unwrap(),
+        "--out",
+        png.to_str().unwrap(),
+        "--raw",
+        raw.to_str().unwrap(),
+        "--max-alpha",
+        "0.999",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let img = image::open(&png).unwrap();
+    assert_eq!((img.width(), img.height()), (123, 82));
+    let bytes = std::fs::read(&raw).unwrap();
+    let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
+    assert_eq!(st.tensor("rgb").unwrap().shape(), &[82, 123, 3]);
+    assert_eq!(st.tensor("alpha").unwrap().shape(), &[82, 123]);
+    // The raw render is the fixture (INRIA radius rule; the fixture used gsplat's, which differs only where α < 1/255).
+    let rgb: &[f32] = bytemuck::cast_slice(st.tensor("rgb").unwrap().data());
+    let fx = load_fixture("basic_case");
+    let reference: Vec<f32> = fx.out.chunks(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
+    let (worst, max_err) = compare(rgb, &reference, 1e-4, 0.01);
+    assert!(worst <= 0.0, "render command output differs from the fixture by {max_err}");
+}
+
+#[test]
+fn render_command_rejects_bad_input_with_exit_code_2() {
+    let dir = tempfile::tempdir().unwrap();
+    let good_ply = dir.path().join("good.ply");
+    avatarback::splat::ply::write_ply(&good_ply, &load_fixture("tiny_case").cloud).unwrap();
+    let bytes = std::fs::read(&good_ply).unwrap();
+    let write = |name: &str, data: &[u8]| {
+        let p = dir.path().join(name);
+        std::fs::write(&p, data).unwrap();
+        p
+    };
+    let truncated = write("truncated.ply", &bytes[..bytes.len() - 7]);
+    let misnamed = write("misnamed.ply", &String::from_utf8_lossy(&bytes).replace("rot_2", "rot_x").into_bytes());
+    let mut nan_cloud = load_fixture("tiny_case").cloud;
+    nan_cloud.opacities[2] = f32::NAN;
+    let nan = dir.path().join("nan.ply");
+    avatarback::splat::ply::write_ply(&nan, &nan_cloud).unwrap();
+    let good_cam = fixture_camera_json(dir.path(), "");
+    let missing_key = write("missing_key.json", br#"{"w": 10, "h": 10, "fl_x": 5, "fl_y": 5, "cx": 5, "transform_matrix": [[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]}"#);
+    let singular = write("singular.json", br#"{"w": 10, "h": 10, "fl_x": 5, "fl_y": 5, "cx": 5, "cy": 5, "transform_matrix": [[0,0,0,0],[0,0,0,0],[0,0,0,0],[0,0,0,1]]}"#);
+    let zero = write("zero.json", br#"{"w": 0, "h": 10, "fl_x": 5, "fl_y": 5, "cx": 5, "cy": 5, "transform_matrix": [[1,0,0,0],[0,1,0,0],[0,0,1,0],[0,0,0,1]]}"#);
+    let s = |p: &std::path::PathBuf| p.to_str().unwrap().to_string();
+    let out = s(&dir.path().join("o.png"));
+    let cases = [
+        (s(&truncated), s(&good_cam), "truncated.ply", "truncated body"),
+        (s(&misnamed), s(&good_cam), "misnamed.ply", "missing property `rot_2`"),
+        (s(&nan), s(&good_cam), "nan.ply", "non-finite"),
+        (s(&dir.path().join("absent.ply")), s(&good_cam), "absent.ply", "cannot open"),
+        (s(&good_ply), s(&missing_key), "missing_key.json", "missing field `cy`"),
+        (s(&good_ply), s(&singular), "singular.json", "not invertible"),
+        (s(&good_ply), s(&zero), "zero.json", "empty"),
+    ];
+    for (ply, cam, file, msg) in cases {
+        let (code, err) = avatarback(&["render", "--ply", &ply, "--camera", &cam, "--out", &out]);
+        assert_eq!(code, 2, "{file}: exit code {code}, stderr {err}");
+        assert!(err.contains(file) && err.contains(msg), "{file}: stderr `{err}` lacks `{msg}`");
+        assert!(!err.contains("panicked"), "{file}: panic: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{file}: not one line: {err}");
+        assert!(!std::path::Path::new(&out).exists(), "an output was written for bad input");
+    }
+}
