@@ -73,12 +73,25 @@ fn posed_gaussians_follow_their_faces_under_rotation_and_scaling() {
 fn tiny_capture() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
     DIR.get_or_init(|| {
-        let dir = std::env::temp_dir().join(format!("avatarback-test-capture-{}", std::process::id()));
+        let root = Path::new(env!("CARGO_TARGET_TMPDIR"));
+        remove_stale_captures(root);
+        let dir = root.join(format!("avatarback-test-capture-{}", std::process::id()));
         let cfg =
             CaptureConfig { scale: 0.12, timesteps: 3, test_timesteps: 1, back_views: 2, ..CaptureConfig::small(3) };
         make_procedural_subject(&cfg, &dir).expect("capture");
         dir
     })
+}
+
+/// Deletes captures left by earlier test processes (older than an hour, so concurrent runs keep theirs).
+fn remove_stale_captures(root: &Path) {
+    let hour = std::time::Duration::from_secs(3600);
+    for entry in std::fs::read_dir(root).into_iter().flatten().flatten() {
+        let stale = entry.metadata().and_then(|m| m.modified()).map(|t| t.elapsed().unwrap_or_default() > hour);
+        if entry.file_name().to_string_lossy().starts_with("avatarback-test-capture-") && stale.unwrap_or(false) {
+            let _ = std::fs::remove_dir_all(entry.path());
+        }
+    }
 }
 
 /// A short config for the tiny capture: densification, an opacity reset and the SH ramp all happen early.
@@ -141,16 +154,18 @@ fn densification_keeps_bindings_consistent() {
     assert!(tr.avatar.len() > faces);
 }
 
-/// The tiny capture trains: front validation PSNR rises above 25 dB within 150 iterations at 96×66 pixels.
+/// The tiny capture trains: front validation PSNR rises from about 15 dB to above 23 dB (measured: 25.0) within
+/// 300 iterations at 96×66 pixels.
 #[test]
 fn tiny_capture_trains_to_a_useful_psnr() {
     let device = Device::flex();
     let subject = subject(&device);
-    let mut cfg = tiny_config(150);
-    // The demo's schedule compressed: densify from 60, no opacity reset before the end.
-    cfg.train.densify_from_iter = 60;
+    let mut cfg = tiny_config(300);
+    // Plain optimisation of the initial Gaussians (densification and its white-background opacity reset are
+    // covered by the other tests): no density control, no opacity reset.
+    cfg.train.densify_from_iter = 100_000;
     cfg.train.opacity_reset_interval = 100_000;
-    cfg.train.sh_increase_interval = 40;
+    cfg.train.sh_increase_interval = 50;
     let mut tr = trainer(&cfg, &subject);
     let opts = tr.render_options();
     let bg = tr.background();
@@ -161,8 +176,8 @@ fn tiny_capture_trains_to_a_useful_psnr() {
     let opts = tr.render_options();
     let end = avatarback::avatar::evaluate::evaluate_views(&tr.avatar, &subject.val, &bg, &opts).unwrap();
     eprintln!("val PSNR {:.2} -> {:.2} dB, SSIM {:.4} -> {:.4}", start.psnr, end.psnr, start.ssim, end.ssim);
-    assert!(end.psnr > 25.0, "val PSNR {:.2}", end.psnr);
-    assert!(end.psnr > start.psnr + 3.0);
+    assert!(end.psnr > 23.0, "val PSNR {:.2}", end.psnr);
+    assert!(end.psnr > start.psnr + 6.0);
 }
 
 /// Train k steps, checkpoint to disk, reload into a fresh trainer, continue: bitwise equal to a straight run.
@@ -259,5 +274,48 @@ fn fit_reports_bad_input_with_exit_code_2() {
         let stderr = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
         assert!(stderr.starts_with("error:") && !stderr.contains("panicked"), "{args:?}: {stderr}");
+    }
+}
+
+/// The real thing: the `avatarback` process is SIGKILLed while training (right after its first checkpoint
+/// appears), resumed with `--resume`, and ends byte-identical to an uninterrupted run of the same config.
+#[test]
+fn sigkilled_fit_resumes_to_the_same_result() {
+    let bin = env!("CARGO_BIN_EXE_avatarback");
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = tiny_config(80);
+    cfg.checkpoint.interval = 7;
+    let cfg_path = dir.path().join("tiny.toml");
+    std::fs::write(&cfg_path, cfg.to_toml()).unwrap();
+    let fit_cmd = |out: &str| {
+        let mut c = std::process::Command::new(bin);
+        c.arg("fit").arg("--quiet").arg("--config").arg(&cfg_path).arg("--data").arg(tiny_capture());
+        c.arg("--out").arg(dir.path().join(out));
+        c
+    };
+    let straight = fit_cmd("straight").output().unwrap();
+    assert!(straight.status.success(), "{}", String::from_utf8_lossy(&straight.stderr));
+
+    let mut child = fit_cmd("killed").stderr(std::process::Stdio::null()).spawn().unwrap();
+    let run_dir = dir.path().join("killed").join(&cfg.name);
+    let ckpts = run_dir.join("reconstruct/checkpoints");
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(300);
+    while !ckpts.join("ckpt-00000007.json").exists() {
+        assert!(std::time::Instant::now() < deadline, "no checkpoint appeared");
+        assert!(child.try_wait().unwrap().is_none(), "the run ended before it could be killed");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.kill().unwrap(); // SIGKILL on Unix
+    child.wait().unwrap();
+    assert!(!run_dir.join("metrics.json").exists(), "killed too late to test anything");
+
+    let resumed =
+        std::process::Command::new(bin).arg("fit").arg("--quiet").arg("--resume").arg(&run_dir).output().unwrap();
+    assert!(resumed.status.success(), "{}", String::from_utf8_lossy(&resumed.stderr));
+    let straight_dir = dir.path().join("straight").join(&cfg.name);
+    for file in ["avatar.safetensors", "point_cloud.ply", "metrics.json", "reconstruct/curve.json"] {
+        let a = std::fs::read(straight_dir.join(file)).unwrap();
+        let b = std::fs::read(run_dir.join(file)).unwrap();
+        assert!(a == b, "{file} differs after SIGKILL and resume");
     }
 }

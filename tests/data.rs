@@ -206,3 +206,63 @@ fn a_union_folder_may_refer_to_sibling_sequences() {
     let ds = Dataset::load(&union, Split::Val).unwrap();
     assert_eq!(ds.len(), 2);
 }
+
+/// Writes the procedural head as an OBJ in centimetres, shifted, with a checker texture (spherical UVs).
+fn write_textured_obj(dir: &Path) -> PathBuf {
+    use std::fmt::Write as _;
+    let a = avatarback::head::procedural::build();
+    let mut obj = String::from("mtllib scan.mtl\nusemtl skin\n");
+    for p in &a.v_template {
+        writeln!(obj, "v {} {} {}", p[0] * 100.0 + 3.0, p[1] * 100.0 + 150.0, p[2] * 100.0 - 2.0).unwrap();
+    }
+    for p in &a.v_template {
+        let d = glam::Vec3::from(*p).normalize_or_zero();
+        writeln!(
+            obj,
+            "vt {} {}",
+            0.5 + d.x.atan2(d.z) / std::f32::consts::TAU,
+            0.5 + d.y.asin() / std::f32::consts::PI
+        )
+        .unwrap();
+    }
+    for f in &a.faces {
+        let [i, j, k] = f.map(|i| i + 1);
+        writeln!(obj, "f {i}/{i} {j}/{j} {k}/{k}").unwrap();
+    }
+    std::fs::write(dir.join("scan.obj"), obj).unwrap();
+    std::fs::write(dir.join("scan.mtl"), "newmtl skin\nKd 1 1 1\nmap_Kd scan.png\n").unwrap();
+    let tex = image::RgbImage::from_fn(64, 64, |x, y| {
+        if (x / 8 + y / 8) % 2 == 0 {
+            image::Rgb([200, 150, 120])
+        } else {
+            image::Rgb([120, 80, 60])
+        }
+    });
+    tex.save(dir.join("scan.png")).unwrap();
+    dir.join("scan.obj")
+}
+
+#[test]
+fn a_textured_scan_becomes_a_dataset_with_a_registered_head() {
+    let dir = tempfile::tempdir().unwrap();
+    let mesh = write_textured_obj(dir.path());
+    let out = dir.path().join("scan_subject");
+    let cfg = CaptureConfig { scale: 0.1, timesteps: 2, test_timesteps: 1, back_views: 2, ..CaptureConfig::default() };
+    let summary = avatarback::data::capture::make_scan_subject(&cfg, &mesh, &out).unwrap();
+    assert_eq!(summary.val_frames, 1);
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("capture.json")).unwrap()).unwrap();
+    let scale = meta["registration"]["scale"].as_f64().unwrap();
+    let t = &meta["registration"]["translation"];
+    assert!((scale - 0.01).abs() < 0.001, "scale {scale}");
+    assert!((t[1].as_f64().unwrap() + 1.5).abs() < 0.02, "translation {t}");
+    let val = Dataset::load(&out, Split::Val).unwrap();
+    let img = val.image(0).unwrap();
+    assert!(img.mask.iter().filter(|&&m| m > 0.5).count() > 200);
+    // Bad scans are rejected naming the file.
+    let bad = dir.path().join("bad.obj");
+    std::fs::write(&bad, "this is not an obj\n").unwrap();
+    let err = avatarback::data::capture::make_scan_subject(&cfg, &bad, &out).unwrap_err();
+    assert!(format!("{err:#}").contains("bad.obj"), "{err:#}");
+    assert_eq!(exit_code(&err), 2);
+}

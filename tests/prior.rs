@@ -255,6 +255,26 @@ fn released_shapes_round_trip_through_the_loader() {
     w.validate(&arch.keys(), Path::new("random")).unwrap();
 }
 
+#[test]
+fn stochastic_sampling_jitters_but_renders_the_same_head() {
+    let f = Fixture::load();
+    let device = Device::flex();
+    let g = f.generator(&device);
+    let ws = f.tensor::<3>("out.ws", &device).narrow(0, 0, 1);
+    let c = f.tensor::<2>("in.c", &device).narrow(0, 0, 1);
+    let det = f.options();
+    let mut sto = det.clone();
+    sto.sampling = Sampling::Stochastic;
+    let a = host(g.synthesis(ws.clone(), c.clone(), &sto).image_mask);
+    sto.seed = 1;
+    let b = host(g.synthesis(ws.clone(), c.clone(), &sto).image_mask);
+    let d = host(g.synthesis(ws, c, &det).image_mask);
+    assert!(a.iter().all(|v| v.is_finite()));
+    assert_ne!(a, b, "different seeds must jitter differently");
+    let diff = a.iter().zip(&d).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+    assert!(diff > 0.0 && diff < 0.2, "stochastic mask differs from the deterministic one by {diff}");
+}
+
 // ---------------------------------------------------------------------------------------------------------------
 // Unit tests of the pieces.
 

@@ -164,6 +164,7 @@ impl FitConfig {
     /// Parses and validates a TOML text.
     pub fn from_toml(text: &str) -> Result<Self, String> {
         let cfg: FitConfig = toml::from_str(text).map_err(|e| e.to_string())?;
+        reject_unknown_capture_keys(text)?;
         cfg.validate()?;
         Ok(cfg)
     }
@@ -203,5 +204,39 @@ impl FitConfig {
             return Err(format!("name {:?} is not a plain folder name", self.name));
         }
         Ok(())
+    }
+}
+
+/// `CaptureConfig` accepts unknown keys; a typo in `[capture]` must not silently fall back to a default.
+fn reject_unknown_capture_keys(text: &str) -> Result<(), String> {
+    let table: toml::Table = toml::from_str(text).map_err(|e| e.to_string())?;
+    let Some(capture) = table.get("capture").and_then(|v| v.as_table()) else { return Ok(()) };
+    let known = toml::Table::try_from(CaptureConfig::default()).map_err(|e| e.to_string())?;
+    match capture.keys().find(|k| !known.contains_key(k.as_str()) && k.as_str() != "hairstyle") {
+        Some(k) => Err(format!("unknown field `{k}` in [capture]")),
+        None => Ok(()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shipped_configs_parse_and_round_trip() {
+        let demo = FitConfig::demo();
+        assert_eq!(FitConfig::from_toml(&demo.to_toml()).unwrap(), demo);
+        let ga = FitConfig::from_toml(include_str!("../../configs/gaussian_avatars.toml")).unwrap();
+        assert_eq!(ga.train.iterations, 600_000);
+        assert_eq!(ga.train.densification_interval, 2000);
+        assert_eq!(ga.stages, vec!["reconstruct".to_string()]);
+    }
+
+    #[test]
+    fn typos_are_rejected() {
+        let typo = DEMO_TOML.replace("lambda_dssim", "lambda_dsim");
+        assert!(FitConfig::from_toml(&typo).unwrap_err().contains("lambda_dsim"));
+        let typo = DEMO_TOML.replace("back_views", "back_view");
+        assert!(FitConfig::from_toml(&typo).unwrap_err().contains("back_view"));
     }
 }

@@ -95,8 +95,9 @@ pub fn new_trainer(ctx: &StageContext) -> anyhow::Result<Trainer> {
     let mut rng = Trainer::seeded_rng(cfg.seed);
     let avatar = match &ctx.avatar {
         Some(a) => a.clone(),
-        None => Avatar::new(subject.head.clone(), &subject.flame, cfg.train.sh_degree, &mut rng)
-            .map_err(|e| anyhow::anyhow!("cannot initialise the avatar: {e}"))?,
+        None => Avatar::new(subject.head.clone(), &subject.flame, cfg.train.sh_degree, &mut rng).map_err(|e| {
+            anyhow::anyhow!("cannot initialise the avatar: {e} (datasets tracked with FLAME need --head-model)")
+        })?,
     };
     let terms = build_terms(&cfg.extra_losses).map_err(|e| anyhow::anyhow!(e))?;
     Trainer::new(avatar, cfg, subject.train.clone(), terms, rng).map_err(|e| anyhow::anyhow!(e))

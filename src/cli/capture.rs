@@ -42,12 +42,6 @@ pub struct Args {
 
 /// Runs the capture and prints a summary.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    if let Some(mesh) = &args.mesh {
-        return Err(input_error(
-            mesh,
-            "capturing a head scan (--mesh) is not implemented yet; omit --mesh for the procedural subject",
-        ));
-    }
     let cfg = CaptureConfig {
         seed: args.seed,
         scale: args.scale,

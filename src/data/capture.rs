@@ -125,10 +125,6 @@ struct Job {
 pub fn make_procedural_subject(cfg: &CaptureConfig, out_dir: &Path) -> anyhow::Result<CaptureSummary> {
     cfg.validate()?;
     let start = Instant::now();
-    for sub in ["images", "fg_masks", "flame_param"] {
-        std::fs::create_dir_all(out_dir.join(sub))
-            .with_context(|| format!("cannot create {}", out_dir.join(sub).display()))?;
-    }
     let head = generated();
     let look = Appearance::from_seed(cfg.seed, cfg.hairstyle);
     let (scene, materials) = capture_scene(head, look.hairstyle);
@@ -249,7 +245,13 @@ fn write_subject(
 }
 
 /// Renders one view of a scan: texture albedo under a soft version of the studio light (scans carry baked light).
-fn render_scan_view(camera: &Camera, pos: &[Vec3], normals: &[Vec3], scan: &super::scan::Scan, ss: u32) -> raster::RasterImage {
+fn render_scan_view(
+    camera: &Camera,
+    pos: &[Vec3],
+    normals: &[Vec3],
+    scan: &super::scan::Scan,
+    ss: u32,
+) -> raster::RasterImage {
     let shader = |f: raster::Fragment| {
         let tri = scan.faces[f.face as usize];
         let n: Vec3 = (0..3).map(|k| normals[tri[k] as usize] * f.bary[k]).sum();
@@ -320,7 +322,8 @@ fn animate(cfg: &CaptureConfig, a: &ModelArrays) -> Vec<FlameParams> {
         let (f, ph) = (rng.random_range(0.6f32..1.6), rng.random_range(0.0..tau));
         move |u: f32| amp * (tau * f * u + ph).sin()
     };
-    let expr_waves: Vec<_> = (0..a.n_expr).map(|k| wave(if k < 3 { 1.0 } else { 0.6 })).collect();
+    let expr_waves: Vec<_> =
+        (0..a.n_expr).map(|k| wave([0.5, 1.0, 1.0][k.min(2)] * if k < 3 { 1.0 } else { 0.6 })).collect();
     let (jaw, yaw, pitch, roll, neck_x, neck_y) =
         (wave(1.0), wave(0.30), wave(0.12), wave(0.06), wave(0.08), wave(0.10));
     let (gaze_x, gaze_y, tx, ty) = (wave(0.12), wave(0.20), wave(0.006), wave(0.004));
@@ -334,7 +337,7 @@ fn animate(cfg: &CaptureConfig, a: &ModelArrays) -> Vec<FlameParams> {
                 expr,
                 rotation: [pitch(u), yaw(u), roll(u)],
                 neck_pose: [neck_x(u), neck_y(u), 0.0],
-                jaw_pose: [0.22 * jaw(u).max(0.0), 0.0, 0.0],
+                jaw_pose: [0.14 * jaw(u).max(0.0), 0.0, 0.0],
                 eyes_pose: eyes,
                 translation: [tx(u), ty(u), 0.0],
                 static_offset: Vec::new(),
@@ -507,7 +510,8 @@ fn write_metadata(
         m.extend(e);
     }
     let path = out_dir.join("capture.json");
-    std::fs::write(&path, serde_json::to_string_pretty(&meta)?).with_context(|| format!("cannot write {}", path.display()))
+    std::fs::write(&path, serde_json::to_string_pretty(&meta)?)
+        .with_context(|| format!("cannot write {}", path.display()))
 }
 
 fn progress_bar(show: bool, len: usize) -> indicatif::ProgressBar {

@@ -52,7 +52,9 @@ pub fn register(model: &HeadModel, points: &[Vec3], steps: usize) -> Registratio
 
 /// Scale and translation that match the widths and align the tops and the x/z centres.
 fn initial_similarity(template: &[Vec3], points: &[Vec3]) -> (f32, Vec3) {
-    let bounds = |ps: &[Vec3]| ps.iter().fold((Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)), |(lo, hi), p| (lo.min(*p), hi.max(*p)));
+    let bounds = |ps: &[Vec3]| {
+        ps.iter().fold((Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)), |(lo, hi), p| (lo.min(*p), hi.max(*p)))
+    };
     let (hl, hh) = bounds(template);
     let (sl, sh) = bounds(points);
     let s = (hh.x - hl.x) / (sh.x - sl.x).max(1e-9);
@@ -67,7 +69,7 @@ fn chamfer_step(model: &HeadModel, points: &[Vec3], x: &[f32], neck_base: f32, d
     let t = Vec3::new(x[1], x[2], x[3]);
     let mut params = model.zero_params(1);
     params.shape = Tensor::from_data(TensorData::new(x[4..].to_vec(), [1, n_shape]), device);
-    let verts = vertices_to_host(model.forward(&params));
+    let verts: Vec<Vec3> = vertices_to_host(model.forward(&params)).into_iter().map(Vec3::from).collect();
     let moved: Vec<Vec3> = points.iter().map(|p| *p * s + t).collect();
     let kept: Vec<usize> = (0..moved.len()).filter(|&i| moved[i].y > neck_base).collect();
     if kept.is_empty() {
@@ -77,7 +79,8 @@ fn chamfer_step(model: &HeadModel, points: &[Vec3], x: &[f32], neck_base: f32, d
     let kept_pts: Vec<Vec3> = kept.iter().map(|&i| moved[i]).collect();
     let head_to_scan: Vec<i64> = verts.iter().map(|v| kept[nearest(&kept_pts, *v)] as i64).collect();
 
-    let leaf = |v: Vec<f32>, n: usize| Tensor::<2>::from_data(TensorData::new(v, [1, n]), device).autodiff().require_grad();
+    let leaf =
+        |v: Vec<f32>, n: usize| Tensor::<2>::from_data(TensorData::new(v, [1, n]), device).autodiff().require_grad();
     let log_s = leaf(vec![x[0]], 1);
     let trans = leaf(vec![x[1], x[2], x[3]], 3);
     let shape = leaf(x[4..].to_vec(), n_shape);
@@ -86,7 +89,8 @@ fn chamfer_step(model: &HeadModel, points: &[Vec3], x: &[f32], neck_base: f32, d
     let v = model.num_vertices();
     let head = model.forward(&p).reshape([v, 3]);
     let raw: Vec<f32> = points.iter().flat_map(|q| q.to_array()).collect();
-    let scan = Tensor::<2>::from_data(TensorData::new(raw, [points.len(), 3]), device) * log_s.clone().exp() + trans.clone();
+    let scan =
+        Tensor::<2>::from_data(TensorData::new(raw, [points.len(), 3]), device) * log_s.clone().exp() + trans.clone();
     let idx = |ix: Vec<i64>| Tensor::<1, Int>::from_data(TensorData::new(ix.clone(), [ix.len()]), device);
     let kept_idx = idx(kept.iter().map(|&i| i as i64).collect());
     let a = scan.clone().select(0, kept_idx) - head.clone().select(0, idx(scan_to_head));
@@ -94,7 +98,9 @@ fn chamfer_step(model: &HeadModel, points: &[Vec3], x: &[f32], neck_base: f32, d
     let loss = a.square().sum_dim(1).mean() + b.square().sum_dim(1).mean() + shape.clone().square().sum() * 1e-6;
     let value = loss.clone().into_scalar::<f32>();
     let grads = loss.backward();
-    let g = |t: &Tensor<2>| t.grad(&grads).map(|g| g.into_data().try_into_vec::<f32>().unwrap_or_default()).unwrap_or_default();
+    let g = |t: &Tensor<2>| {
+        t.grad(&grads).map(|g| g.into_data().try_into_vec::<f32>().unwrap_or_default()).unwrap_or_default()
+    };
     let mut grad = g(&log_s);
     grad.extend(g(&trans));
     grad.extend(g(&shape));

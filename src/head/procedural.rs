@@ -510,9 +510,10 @@ fn jaw_field(p: Vec3, lm: &Landmarks) -> f32 {
     let rise = 0.026 + (0.004 - 0.026) * in_mouth;
     let below = smoothstep(-0.3, 0.7, (lm.mouth_y - p.y) / rise);
     let front = smoothstep(-0.012, 0.022, p.z);
-    let under_chin = smoothstep(-0.125, -0.095, p.y) * smoothstep(0.015, 0.05, p.z);
-    let throat = 1.0 - smoothstep(-0.088, -0.105, p.y);
-    below * front * (throat + (1.0 - throat) * under_chin)
+    // Below the mandible's lower border (from the jaw angle back at z ≈ 0 down to the chin) is neck.
+    let border = -0.058 - 0.045 * (p.z / 0.07).clamp(0.0, 1.0);
+    let above_border = smoothstep(border - 0.010, border + 0.004, p.y);
+    below * front * above_border
 }
 
 /// Skinning weights [V][5]: eyes rigid to their joints; skin blends root → neck down the neck and neck → jaw below

@@ -131,6 +131,10 @@ fn bench_released(device: &Device, backend: Backend, nrr: usize, runs: usize) ->
     drop(weights);
     let opts = SynthesisOptions { noise: NoiseMode::Const, sampling: Sampling::Stochastic, ..Default::default() };
     let (ws, c) = inputs(&g, 1, device);
+    if let Err(e) = g.synthesis(ws.clone(), c.clone(), &opts).image.try_into_data() {
+        println!("prior released {backend:<7} forward 512², nrr {nrr:>3}: failed ({e})");
+        return Ok(());
+    }
     let fwd = timed(runs, || {
         let out = g.synthesis(ws.clone(), c.clone(), &opts);
         let _ = out.image.into_data();

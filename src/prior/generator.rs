@@ -89,6 +89,7 @@ impl Generator {
     /// Builds the generator from parsed weights; `path` names the source in errors.
     pub fn from_weights(weights: &WeightMap, path: &Path, device: &Device) -> Result<Self> {
         let arch = Architecture::from_shapes(weights, path)?;
+        arch.check(path)?;
         weights.validate(&arch.keys(), path)?;
         let settings = RenderSettings::from_metadata(&weights.metadata);
         Self::build(weights, arch, settings, device)

@@ -359,6 +359,43 @@ impl Architecture {
         })
     }
 
+    /// Checks that the parts fit together (the shapes of single tensors are checked by [`WeightMap::validate`]).
+    pub fn check(&self, path: &Path) -> Result<()> {
+        let fail = |msg: String| Err(input_error(path, msg));
+        if self.z_dim == 0 || self.w_dim == 0 || self.decoder_in == 0 || self.decoder_out < 2 {
+            return fail(format!(
+                "degenerate sizes: z_dim {}, w_dim {}, decoder {} -> {}",
+                self.z_dim, self.w_dim, self.decoder_in, self.decoder_out
+            ));
+        }
+        if self.backbone.img_channels % (3 * self.decoder_in) != 0 {
+            return fail(format!(
+                "backbone output channels {} are not 3 planes x {} decoder features x depth",
+                self.backbone.img_channels, self.decoder_in
+            ));
+        }
+        let features = self.decoder_out - 1;
+        if let Some(bcg) = &self.background {
+            if bcg.img_channels != features {
+                return fail(format!("bcg_synthesis has {} channels, the decoder {features}", bcg.img_channels));
+            }
+        }
+        if self.sr_blocks[0].in_channels != features {
+            return fail(format!(
+                "superresolution.block0 takes {} channels, the decoder gives {features}",
+                self.sr_blocks[0].in_channels
+            ));
+        }
+        if let Some(k) = self.sr_blocks.windows(2).position(|w| w[1].in_channels != w[0].out_channels) {
+            return fail(format!(
+                "superresolution.block{} does not take block{k}'s {} channels",
+                k + 1,
+                self.sr_blocks[k].out_channels
+            ));
+        }
+        Ok(())
+    }
+
     /// Every tensor of the state dict with its shape, in a stable order.
     pub fn keys(&self) -> Vec<(String, Vec<usize>)> {
         let mut keys = Vec::new();
