@@ -11,6 +11,8 @@ use crate::splat::{bench, ply};
 pub enum BenchCommand {
     /// Splat renderer: forward and forward+backward at 802×550 on head-like scenes.
     Render(RenderArgs),
+    /// PanoHead generator: tiny forward and PTI step, released-configuration forward.
+    Prior(crate::prior::bench::PriorBenchArgs),
 }
 
 #[derive(Debug, clap::Args)]
@@ -48,6 +50,7 @@ fn parse_size(s: &str) -> Result<usize> {
 pub fn run(cmd: BenchCommand) -> Result<()> {
     match cmd {
         BenchCommand::Render(args) => run_render(args),
+        BenchCommand::Prior(args) => crate::prior::bench::run_prior_bench(args),
     }
 }
 
