@@ -502,11 +502,12 @@ mod tests {
         let e = read_ply(&truncated).unwrap_err().to_string();
         assert!(e.contains("truncated.ply") && e.contains("truncated body"), "{e}");
 
-        let text = String::from_utf8_lossy(&bytes[..200]).to_string();
+        let header_end = bytes.windows(10).position(|w| w == b"end_header").unwrap();
+        let text = String::from_utf8_lossy(&bytes[..header_end]).to_string();
         assert!(text.contains("property float opacity"));
         let renamed = dir.path().join("renamed.ply");
         let mut changed = bytes.clone();
-        let at = bytes.windows(15).position(|w| w == b"float opacity\n").unwrap();
+        let at = bytes.windows(14).position(|w| w == b"float opacity\n").unwrap();
         changed[at + 6..at + 13].copy_from_slice(b"opacitx");
         std::fs::write(&renamed, &changed).unwrap();
         let e = read_ply(&renamed).unwrap_err().to_string();
