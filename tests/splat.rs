@@ -179,7 +179,7 @@ fn fd_options() -> RenderOptions {
 
 /// Analytic gradients of Σ image·w (over rgb, alpha and depth) from one backend.
 trait Gradients {
-    fn grads(&self, cloud: &GaussianCloud, bg: [f32; 3], w: &[f32]) -> Vec<(String, Vec<f32>)>;
+    fn grads(&self, cloud: &GaussianCloud, bg: [f32; 3], w: &[f32], opts: &RenderOptions) -> Vec<(String, Vec<f32>)>;
 }
 
 /// The CPU rasteriser called directly on host memory.
@@ -188,8 +188,8 @@ struct HostRenderer {
 }
 
 impl Gradients for HostRenderer {
-    fn grads(&self, cloud: &GaussianCloud, bg: [f32; 3], w: &[f32]) -> Vec<(String, Vec<f32>)> {
-        let setup = RenderSetup::new(self.cam, fd_options(), cloud.sh_coeffs());
+    fn grads(&self, cloud: &GaussianCloud, bg: [f32; 3], w: &[f32], opts: &RenderOptions) -> Vec<(String, Vec<f32>)> {
+        let setup = RenderSetup::new(self.cam, *opts, cloud.sh_coeffs());
         let h = host(cloud, bg);
         let f = cpu::forward_host(&h, &setup);
         let g = cpu::backward_host(&h, &f, w, &setup);
@@ -215,15 +215,21 @@ struct TensorRenderer {
 }
 
 impl TensorRenderer {
-    fn image(&self, g: &Gaussians, bg: Tensor<1>) -> Tensor<3> {
-        let out = splat::render(g, &self.cam, bg, &fd_options(), None);
+    fn image(&self, g: &Gaussians, bg: Tensor<1>, opts: &RenderOptions) -> Tensor<3> {
+        let out = splat::render(g, &self.cam, bg, opts, None);
         let [h, w] = [self.cam.height as usize, self.cam.width as usize];
         Tensor::cat(vec![out.rgb, out.alpha.reshape([h, w, 1]), out.depth.reshape([h, w, 1])], 2)
     }
 }
 
 impl Gradients for TensorRenderer {
-    fn grads(&self, cloud: &GaussianCloud, bg: [f32; 3], weights: &[f32]) -> Vec<(String, Vec<f32>)> {
+    fn grads(
+        &self,
+        cloud: &GaussianCloud,
+        bg: [f32; 3],
+        weights: &[f32],
+        opts: &RenderOptions,
+    ) -> Vec<(String, Vec<f32>)> {
         let ad = self.device.clone().autodiff();
         let g0 = cloud.to_gaussians(&ad);
         let g = Gaussians {
@@ -236,7 +242,7 @@ impl Gradients for TensorRenderer {
         let bgt = Tensor::<1>::from_floats(bg, &ad).require_grad();
         let [h, w] = [self.cam.height as usize, self.cam.width as usize];
         let wt = Tensor::<3>::from_data(TensorData::new(weights.to_vec(), [h, w, 5]), &ad);
-        let l = (self.image(&g, bgt.clone()) * wt).sum();
+        let l = (self.image(&g, bgt.clone(), opts) * wt).sum();
         let grads = l.backward();
         let v = |t: Option<Tensor<2>>| t.unwrap().into_data().convert::<f32>().into_vec::<f32>().unwrap();
         named(
@@ -267,10 +273,10 @@ const PARAMS: [&str; 6] = ["means", "quats", "log_scales", "opacities", "sh", "b
 /// gradients. Early termination makes the image piecewise smooth: a pixel whose stopping point moves under any
 /// ±eps perturbation lies on a seam between two smooth pieces, so it gets zero weight in both the numeric and the
 /// analytic gradient; every other pixel, terminated or not, is checked.
-fn finite_difference_check(backend: &dyn Gradients, label: &str) {
+fn finite_difference_check(backend: &dyn Gradients, label: &str, opts: &RenderOptions) {
     let (cloud, cam) = fd_scene();
     let bg = [0.3f32, 0.6, 0.9];
-    let setup = RenderSetup::new(cam, fd_options(), cloud.sh_coeffs());
+    let setup = RenderSetup::new(cam, *opts, cloud.sh_coeffs());
     let eps = 2e-3f32;
     let render = |c: &GaussianCloud, b: [f32; 3]| cpu::forward_host(&host(c, b), &setup);
     let base = render(&cloud, bg);
@@ -304,7 +310,7 @@ fn finite_difference_check(backend: &dyn Gradients, label: &str) {
             w[p * 5..p * 5 + 5].iter_mut().for_each(|v| *v = 0.0);
         }
     }
-    let analytic = backend.grads(&cloud, bg, &w);
+    let analytic = backend.grads(&cloud, bg, &w, opts);
     // abs_tol covers the f32 rounding of the image (≈1e-7 per pixel, summed over the pixels a splat covers and
     // divided by 12·eps); rel_tol is the usual 1 %.
     let (abs_tol, rel_tol) = (2e-3f64, 1e-2f64);
@@ -327,20 +333,29 @@ fn finite_difference_check(backend: &dyn Gradients, label: &str) {
 #[test]
 fn finite_differences_cpu_host() {
     let (_, cam) = fd_scene();
-    finite_difference_check(&HostRenderer { cam }, "cpu host");
+    finite_difference_check(&HostRenderer { cam }, "cpu host", &fd_options());
+}
+
+#[test]
+fn finite_differences_cpu_antialiased() {
+    let (_, cam) = fd_scene();
+    let opts = RenderOptions { antialiased: true, ..fd_options() };
+    finite_difference_check(&HostRenderer { cam }, "cpu antialiased", &opts);
 }
 
 #[test]
 fn finite_differences_cpu_autodiff() {
     let (_, cam) = fd_scene();
-    finite_difference_check(&TensorRenderer { device: Device::flex(), cam }, "cpu autodiff");
+    finite_difference_check(&TensorRenderer { device: Device::flex(), cam }, "cpu autodiff", &fd_options());
 }
 
 #[test]
 fn finite_differences_wgpu() {
     let Some(device) = wgpu() else { return };
     let (_, cam) = fd_scene();
-    finite_difference_check(&TensorRenderer { device, cam }, "wgpu");
+    finite_difference_check(&TensorRenderer { device: device.clone(), cam }, "wgpu", &fd_options());
+    let antialiased = RenderOptions { antialiased: true, ..fd_options() };
+    finite_difference_check(&TensorRenderer { device, cam }, "wgpu antialiased", &antialiased);
 }
 
 #[test]
@@ -377,8 +392,8 @@ fn cpu_and_wgpu_agree_on_random_scenes() {
     assert_eq!(ra, rb, "radii differ");
 
     let w = weights(96 * 80 * 5);
-    let cg = TensorRenderer { device: Device::flex(), cam }.grads(&cloud, [1.0; 3], &w);
-    let gg = TensorRenderer { device: gpu, cam }.grads(&cloud, [1.0; 3], &w);
+    let cg = TensorRenderer { device: Device::flex(), cam }.grads(&cloud, [1.0; 3], &w, &opts);
+    let gg = TensorRenderer { device: gpu, cam }.grads(&cloud, [1.0; 3], &w, &opts);
     for ((name, x), (_, y)) in cg.iter().zip(&gg) {
         let scale = x.iter().fold(0.0f32, |m, v| m.max(v.abs())).max(1e-6);
         let (_, max_err) = compare(y, x, 0.0, 0.0);
@@ -450,7 +465,7 @@ fn non_finite_inputs_do_not_poison_other_pixels() {
     // A splat with a NaN quaternion is dropped; everything stays finite.
     let (img, _) = render_on(&Device::flex(), &nan_quat, &cam, [0.5; 3], &opts);
     assert!(img.iter().all(|v| v.is_finite()));
-    let g = HostRenderer { cam }.grads(&bad, [0.5; 3], &weights(40 * 30 * 5));
+    let g = HostRenderer { cam }.grads(&bad, [0.5; 3], &weights(40 * 30 * 5), &opts);
     for (name, v) in g {
         assert!(v.iter().all(|x| x.is_finite()), "{name} gradient not finite");
     }
@@ -462,7 +477,7 @@ fn cpu_render_is_bitwise_deterministic_across_thread_counts() {
     let cloud = splat::bench::head_scene(4000, 11);
     let run = |threads: usize| {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-        pool.install(|| HostRenderer { cam }.grads(&cloud, [1.0; 3], &weights(120 * 90 * 5)))
+        pool.install(|| HostRenderer { cam }.grads(&cloud, [1.0; 3], &weights(120 * 90 * 5), &RenderOptions::default()))
     };
     let one = run(1);
     let three = run(3);
