@@ -268,6 +268,19 @@ impl<B: SplatOps> Backward<B, 7> for RenderBackward {
     }
 }
 
+/// The inner backend's view of the inputs (autodiff tracking dropped).
+fn inner_inputs<B: SplatOps, C: CheckpointStrategy>(inputs: SplatInputs<Autodiff<B, C>>) -> SplatInputs<B> {
+    SplatInputs {
+        means: inputs.means.into_primitive(),
+        quats: inputs.quats.into_primitive(),
+        log_scales: inputs.log_scales.into_primitive(),
+        opacities: inputs.opacities.into_primitive(),
+        sh: inputs.sh.into_primitive(),
+        background: inputs.background.into_primitive(),
+        probe: inputs.probe.into_primitive(),
+    }
+}
+
 /// An autodiff tensor that no gradient flows through.
 fn untracked<B: SplatOps, C: CheckpointStrategy>(t: FloatTensor<B>) -> FloatTensor<Autodiff<B, C>> {
     <Autodiff<B, C> as AutodiffBackend>::from_inner(t)
@@ -284,15 +297,7 @@ impl<B: SplatOps, C: CheckpointStrategy> SplatOps for Autodiff<B, C> {
             inputs.background.node(),
             inputs.probe.node(),
         ];
-        let inner = SplatInputs::<B> {
-            means: inputs.means.into_primitive(),
-            quats: inputs.quats.into_primitive(),
-            log_scales: inputs.log_scales.into_primitive(),
-            opacities: inputs.opacities.into_primitive(),
-            sh: inputs.sh.into_primitive(),
-            background: inputs.background.into_primitive(),
-            probe: inputs.probe.into_primitive(),
-        };
+        let inner = inner_inputs(inputs);
         let prepared = RenderBackward.prepare::<C>(nodes).compute_bound().stateful();
         let state = B::splat_forward(inner.clone(), setup);
         let image_inner = state.image.clone();
@@ -320,15 +325,7 @@ impl<B: SplatOps, C: CheckpointStrategy> SplatOps for Autodiff<B, C> {
         grad_image: FloatTensor<Self>,
         setup: RenderSetup,
     ) -> SplatGrads<Self> {
-        let inner_inputs = SplatInputs::<B> {
-            means: inputs.means.into_primitive(),
-            quats: inputs.quats.into_primitive(),
-            log_scales: inputs.log_scales.into_primitive(),
-            opacities: inputs.opacities.into_primitive(),
-            sh: inputs.sh.into_primitive(),
-            background: inputs.background.into_primitive(),
-            probe: inputs.probe.into_primitive(),
-        };
+        let inner_inputs = inner_inputs(inputs);
         let inner_state = SplatState::<B> {
             image: state.image.into_primitive(),
             radii: state.radii.into_primitive(),

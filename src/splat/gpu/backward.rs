@@ -6,7 +6,7 @@ use burn::backend::wgpu::{into_contiguous, CubeBackend, CubeTensor};
 use burn::tensor::Shape;
 use cubecl::{CubeCount, CubeDim};
 
-use super::forward::contiguous;
+use super::forward::{contiguous, parameter_buffers};
 use super::kernel::{cam_params, groups_1d, info_params, launch, scratch, upload, WgslPass, COMMON, F32, TRACE};
 use crate::splat::math::RASTER_GRAD_STRIDE;
 use crate::splat::op::{RenderSetup, SplatGrads, SplatInputs, SplatState};
@@ -79,23 +79,12 @@ pub fn backward(
         &client,
         project,
         groups_1d(n),
-        vec![
-            inputs.means.handle.clone(),
-            inputs.quats.handle.clone(),
-            inputs.log_scales.handle.clone(),
-            inputs.opacities.handle.clone(),
-            inputs.sh.handle.clone(),
-            cam,
-            info,
-            state.radii.handle.clone(),
-            raster_grads,
-            d_means.clone(),
-            d_quats.clone(),
-            d_log_scales.clone(),
-            d_opacities.clone(),
-            d_sh.clone(),
-            d_probe.clone(),
-        ],
+        parameter_buffers(&inputs)
+            .into_iter()
+            .chain([cam, info, state.radii.handle.clone(), raster_grads])
+            .chain([d_means.clone(), d_quats.clone(), d_log_scales.clone(), d_opacities.clone()])
+            .chain([d_sh.clone(), d_probe.clone()])
+            .collect(),
     );
 
     let like = &inputs.means;

@@ -35,6 +35,11 @@ pub(super) fn contiguous(inputs: SplatInputs<CubeBackend>) -> SplatInputs<CubeBa
     }
 }
 
+/// The buffers of the splat parameters, in the binding order of the projection passes.
+pub(super) fn parameter_buffers(inputs: &SplatInputs<CubeBackend>) -> Vec<cubecl::server::Handle> {
+    [&inputs.means, &inputs.quats, &inputs.log_scales, &inputs.opacities, &inputs.sh].map(|t| t.handle.clone()).to_vec()
+}
+
 fn tensor(
     like: &CubeTensor,
     handle: cubecl::server::Handle,
@@ -70,19 +75,10 @@ pub fn forward(inputs: SplatInputs<CubeBackend>, setup: &RenderSetup) -> SplatSt
         &client,
         project,
         groups_1d(n),
-        vec![
-            inputs.means.handle.clone(),
-            inputs.quats.handle.clone(),
-            inputs.log_scales.handle.clone(),
-            inputs.opacities.handle.clone(),
-            inputs.sh.handle.clone(),
-            cam.clone(),
-            info0.clone(),
-            projected.clone(),
-            radii.clone(),
-            rects.clone(),
-            counts.clone(),
-        ],
+        parameter_buffers(&inputs)
+            .into_iter()
+            .chain([cam.clone(), info0.clone(), projected.clone(), radii.clone(), rects.clone(), counts.clone()])
+            .collect(),
     );
 
     // 2. Prefix sum and the intersection count.
