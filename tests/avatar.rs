@@ -7,7 +7,6 @@ use std::sync::OnceLock;
 use avatarback::avatar::binding::{face_frames, world_pose};
 use avatarback::avatar::checkpoint::{load_latest, write_checkpoint};
 use avatarback::avatar::densify::face_counts;
-use avatarback::avatar::model::GAUSSIAN_GROUPS;
 use avatarback::avatar::subject::{load_subject, Subject};
 use avatarback::avatar::terms::build_terms;
 use avatarback::avatar::{fit, Avatar, FitConfig, FitOptions, Trainer};
@@ -122,7 +121,8 @@ fn subject(device: &Device) -> Subject {
 fn trainer(cfg: &FitConfig, subject: &Subject) -> Trainer {
     let mut rng = Trainer::seeded_rng(cfg.seed);
     let avatar = Avatar::new(subject.head.clone(), &subject.flame, cfg.train.sh_degree, &mut rng).unwrap();
-    Trainer::new(avatar, cfg, subject.train.clone(), build_terms(&cfg.extra_losses).unwrap(), rng).unwrap()
+    Trainer::new(avatar, cfg, subject.train.clone(), subject.extent, build_terms(&cfg.extra_losses).unwrap(), rng)
+        .unwrap()
 }
 
 /// Densification keeps every group, the binding and the statistics the same length, never empties a face, and
@@ -210,7 +210,6 @@ fn resumed_training_is_bitwise_identical() {
     }
     assert_eq!(a.state, b.state);
     assert!(straight.avatar.len() != subject.head.num_faces(), "the window should include densification");
-    let _ = GAUSSIAN_GROUPS;
 }
 
 /// `fit` stopped mid-run (as if killed), its newest checkpoint truncated, then resumed: the outputs are

@@ -5,7 +5,6 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use anyhow::Context;
-use burn::prelude::*;
 
 use super::checkpoint::{serialize_tensors, write_atomically, HostTensor};
 use super::model::{Avatar, GAUSSIAN_GROUPS, HEAD_GROUPS};
@@ -66,9 +65,4 @@ pub fn faces_covered(avatar: &Avatar) -> usize {
 pub fn read_avatar_tensors(path: &Path) -> anyhow::Result<BTreeMap<String, HostTensor>> {
     let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
     super::checkpoint::deserialize_tensors(&bytes).map_err(|e| crate::error::input_error(path, format!("{e:#}")))
-}
-
-/// A tensor's values as f32, for comparisons in tests.
-pub fn host_values<const D: usize>(t: &Tensor<D>) -> Vec<f32> {
-    t.try_to_vec_as::<f32>().expect("f32")
 }

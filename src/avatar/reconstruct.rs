@@ -68,7 +68,7 @@ impl Stage for Reconstruct {
                     }
                 }
             }
-            bar.finish();
+            bar.finish_and_clear();
             write_figures(ctx, &trainer)?;
             let seconds = session_start.elapsed().as_secs_f64();
             let session_steps = trainer.step_count() - first_step;
@@ -81,6 +81,13 @@ impl Stage for Reconstruct {
                 "iterations_per_second_last_session": session_steps as f64 / seconds.max(1e-9),
             });
             mark_done(ctx.run_dir, NAME, &summary)?;
+            if ctx.progress {
+                eprintln!(
+                    "{NAME}: {session_steps} iterations in {seconds:.0} s ({:.1} it/s), {} gaussians",
+                    session_steps as f64 / seconds.max(1e-9),
+                    trainer.avatar.len()
+                );
+            }
         }
         ctx.history = Some((trainer.curve().to_vec(), trainer.evals().to_vec(), iterations));
         ctx.avatar = Some(trainer.avatar);
@@ -100,7 +107,7 @@ pub fn new_trainer(ctx: &StageContext) -> anyhow::Result<Trainer> {
         })?,
     };
     let terms = build_terms(&cfg.extra_losses).map_err(|e| anyhow::anyhow!(e))?;
-    Trainer::new(avatar, cfg, subject.train.clone(), terms, rng).map_err(|e| anyhow::anyhow!(e))
+    Trainer::new(avatar, cfg, subject.train.clone(), subject.extent, terms, rng).map_err(|e| anyhow::anyhow!(e))
 }
 
 fn progress_bar(show: bool, len: u64, pos: u64) -> ProgressBar {
@@ -108,7 +115,7 @@ fn progress_bar(show: bool, len: u64, pos: u64) -> ProgressBar {
         return ProgressBar::hidden();
     }
     let bar = ProgressBar::new(len);
-    let style = ProgressStyle::with_template("{prefix} [{elapsed_precise}<{eta_precise}] {wide_bar} {pos}/{len} {msg}")
+    let style = ProgressStyle::with_template("{prefix} {bar:30} {pos}/{len} [{elapsed_precise} < {eta_precise}] {msg}")
         .unwrap_or_else(|_| ProgressStyle::default_bar());
     bar.set_style(style);
     bar.set_prefix(NAME);

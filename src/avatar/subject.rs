@@ -22,6 +22,8 @@ pub struct Subject {
     pub flame: Vec<FlameParams>,
     /// Training views.
     pub train: Vec<View>,
+    /// GaussianAvatars' scene extent E of the training cameras.
+    pub extent: f32,
     /// Novel-view validation views (camera 8, training timesteps); may be empty.
     pub val: Vec<View>,
     /// Self-reenactment views (held-out timesteps); may be empty.
@@ -49,6 +51,7 @@ pub fn load_subject(dir: &Path, head: HeadModel, white: bool) -> anyhow::Result<
     let flame = per_timestep_params(&splits, &head);
     Ok(Subject {
         train: views_of(&train, &device, white)?,
+        extent: train.cameras_extent(),
         val: val.as_ref().map(|d| views_of(d, &device, white)).transpose()?.unwrap_or_default(),
         test: test.as_ref().map(|d| views_of(d, &device, white)).transpose()?.unwrap_or_default(),
         head,

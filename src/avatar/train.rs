@@ -18,7 +18,7 @@ use rand_chacha::ChaCha8Rng;
 use super::checkpoint::{Checkpoint, HostTensor};
 use super::config::{FitConfig, TrainConfig};
 use super::densify::{plan_densify, DensifyInput, DensifyParams, DensifyPlan};
-use super::model::{group, head_group, Avatar, GAUSSIAN_GROUPS, HEAD_GROUPS};
+use super::model::{group, Avatar, GAUSSIAN_GROUPS};
 use super::optim::ParamGroup;
 use super::schedule::{expon_lr, sh_degree_at};
 use super::terms::{LossTerm, StepContext};
@@ -125,19 +125,6 @@ pub struct Trainer {
     terms: Vec<Box<dyn LossTerm>>,
 }
 
-/// GA's scene extent: 1.1 × the largest distance of a camera centre from the mean centre.
-pub fn cameras_extent(cameras: &[Camera]) -> f32 {
-    if cameras.is_empty() {
-        return 1.0;
-    }
-    let centres: Vec<glam::Vec3> = cameras.iter().map(|c| c.center()).collect();
-    let mean = centres.iter().copied().sum::<glam::Vec3>() / centres.len() as f32;
-    let radius = centres.iter().map(|c| (*c - mean).length()).fold(0.0f32, f32::max);
-    // A single camera (or coincident ones) has no spread; fall back to its distance from the origin (the head).
-    let radius = if radius > 1e-6 { radius } else { mean.length().max(1e-3) };
-    1.1 * radius
-}
-
 /// The background colour of a run.
 pub fn background_color(white: bool) -> [f32; 3] {
     if white {
@@ -148,16 +135,21 @@ pub fn background_color(white: bool) -> [f32; 3] {
 }
 
 impl Trainer {
-    /// A trainer at iteration 0. `rng` must be the stream that initialised `avatar` (it continues from there).
+    /// A trainer at iteration 0. `extent` is GA's scene extent E of the training cameras (the dataset's
+    /// `cameras_extent`); `rng` must be the stream that initialised `avatar` (it continues from there).
     pub fn new(
         avatar: Avatar,
         cfg: &FitConfig,
         views: Vec<View>,
+        extent: f32,
         terms: Vec<Box<dyn LossTerm>>,
         rng: ChaCha8Rng,
     ) -> Result<Self, String> {
         if views.is_empty() {
             return Err("no training views".into());
+        }
+        if !(extent.is_finite() && extent > 1e-6) {
+            return Err(format!("scene extent {extent}: training needs cameras at two or more positions"));
         }
         if let Some(v) = views.iter().find(|v| v.timestep >= avatar.num_timesteps()) {
             return Err(format!(
@@ -168,7 +160,6 @@ impl Trainer {
             ));
         }
         let device = avatar.head.device().clone();
-        let extent = cameras_extent(&views.iter().map(|v| v.camera).collect::<Vec<_>>());
         let bg = background_color(cfg.train.white_background);
         let options =
             RenderOptions { near: cfg.render.near, far: cfg.render.far, sh_degree: 0, ..RenderOptions::default() };
@@ -556,16 +547,6 @@ impl Trainer {
     pub fn render_view(&self, view: &View) -> Tensor<3> {
         let g: Gaussians = self.avatar.pose_current(view.timestep);
         render(&g, &view.camera, self.background.clone(), &self.render_options(), None).rgb
-    }
-
-    /// Names of the head groups (re-exported for writers).
-    pub fn head_group_names() -> [&'static str; 6] {
-        HEAD_GROUPS
-    }
-
-    /// Index of the translation group (re-exported for writers).
-    pub fn translation_group() -> usize {
-        head_group::TRANSLATION
     }
 }
 
