@@ -3,7 +3,7 @@
 //! The conformance tests load a reference fixture made by running PanoHead's own code (default
 //! `../shared/fixtures/panohead/tiny_a.safetensors`, or `AVATARBACK_PANOHEAD_FIXTURE`), take every setting from its
 //! tensors and metadata, and compare outputs and gradients. Tolerances: max abs error within 1e-5 × the tensor's max
-//! magnitude, for outputs and gradients alike (the issue asks for 1e-4 and 1e-3; tiny_a reaches about 1e-6).
+//! magnitude, for outputs and gradients alike (the targets are 1e-4 and 1e-3; tiny_a reaches about 1e-6).
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
