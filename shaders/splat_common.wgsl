@@ -139,3 +139,32 @@ fn stops(t_next: f32) -> bool {
     if (info[9] == 0u) { return t_next < T_STOP; }
     return t_next <= T_STOP;
 }
+
+fn power(conic: vec3<f32>, dx: f32, dy: f32) -> f32 {
+    return 0.5 * (conic.x * dx * dx + conic.z * dy * dy) + conic.y * dx * dy;
+}
+
+// The largest σ at which a splat of this opacity can still pass the alpha cut-off (with a margin so that the
+// pre-test never disagrees with the exact one); negative when it never passes. Same as `max_power` in cpu.rs.
+fn max_power(opacity: f32) -> f32 {
+    let band = cam[23];
+    var lowest = ALPHA_THRESHOLD;
+    if (band > 0.0) { lowest = ALPHA_THRESHOLD - band; }
+    if (opacity > lowest) { return log(opacity / lowest) + 1e-3; }
+    return -1.0;
+}
+
+// Minimum of σ(μ₂ − p) over the pixel centres of tile (tx, ty): the exact ellipse–tile test of cpu.rs.
+fn min_power_over_tile(xy: vec2<f32>, conic: vec3<f32>, tx: u32, ty: u32) -> f32 {
+    let x0 = f32(tx * TILE); let y0 = f32(ty * TILE);
+    let x1 = x0 + f32(TILE); let y1 = y0 + f32(TILE);
+    let dx_lo = xy.x - (x1 - 0.5); let dx_hi = xy.x - (x0 + 0.5);
+    let dy_lo = xy.y - (y1 - 0.5); let dy_hi = xy.y - (y0 + 0.5);
+    if (dx_lo <= 0.0 && dx_hi >= 0.0 && dy_lo <= 0.0 && dy_hi >= 0.0) { return 0.0; }
+    var best = 3.0e38;
+    best = min(best, power(conic, dx_lo, clamp(-conic.y * dx_lo / conic.z, dy_lo, dy_hi)));
+    best = min(best, power(conic, dx_hi, clamp(-conic.y * dx_hi / conic.z, dy_lo, dy_hi)));
+    best = min(best, power(conic, clamp(-conic.y * dy_lo / conic.x, dx_lo, dx_hi), dy_lo));
+    best = min(best, power(conic, clamp(-conic.y * dy_hi / conic.x, dx_lo, dx_hi), dy_hi));
+    return best;
+}

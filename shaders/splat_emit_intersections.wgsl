@@ -1,10 +1,11 @@
-// Pass 3: every splat writes one (tile, depth, splat) key per tile of its rectangle, rows outer and columns inner,
-// at its prefix-sum offset. Slots from M to the power-of-two sort size P are filled with the largest key.
+// Pass 3: every splat writes one (tile, depth, splat) key per tile of its rectangle that it can reach above the
+// alpha cut-off (the test the projection pass counted with), rows outer and columns inner, at its prefix-sum offset. Slots from M to the power-of-two sort size P are filled with the largest key.
 
 @group(0) @binding(0) var<storage, read_write> projected: array<f32>;
 @group(0) @binding(1) var<storage, read_write> rects: array<u32>;
 @group(0) @binding(2) var<storage, read_write> offsets: array<u32>;
 @group(0) @binding(3) var<storage, read_write> info: array<u32>;
+@group(0) @binding(7) var<storage, read_write> cam: array<f32>;
 @group(0) @binding(4) var<storage, read_write> key_tile: array<u32>;
 @group(0) @binding(5) var<storage, read_write> key_depth: array<u32>;
 @group(0) @binding(6) var<storage, read_write> key_id: array<u32>;
@@ -17,15 +18,28 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     let p = info[11];
     if (i < n) {
         var at = offsets[i];
-        let depth = bitcast<u32>(projected[i * 12u + 9u]);
+        let end = offsets[i + 1u];
+        let base = i * PROJ_STRIDE;
+        let depth = bitcast<u32>(projected[base + 9u]);
+        let xy = vec2<f32>(projected[base], projected[base + 1u]);
+        let conic = vec3<f32>(projected[base + 2u], projected[base + 3u], projected[base + 4u]);
+        let limit = max_power(projected[base + 5u]);
         let gw = info[6];
         for (var ty = rects[4u * i + 2u]; ty < rects[4u * i + 3u]; ty++) {
             for (var tx = rects[4u * i + 0u]; tx < rects[4u * i + 1u]; tx++) {
+                if (at >= end || min_power_over_tile(xy, conic, tx, ty) > limit) { continue; }
                 key_tile[at] = ty * gw + tx;
                 key_depth[at] = depth;
                 key_id[at] = i;
                 at++;
             }
+        }
+        // Never write past the counted slots; should the two passes round differently, the rest are sentinels
+        // (sorted past every tile, so no tile range contains them).
+        for (; at < end; at++) {
+            key_tile[at] = 0xffffffffu;
+            key_depth[at] = 0xffffffffu;
+            key_id[at] = 0xffffffffu;
         }
     }
     let pad = m + i;

@@ -70,5 +70,14 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     rects[4u * i + 1u] = x1;
     rects[4u * i + 2u] = y0;
     rects[4u * i + 3u] = y1;
-    counts[i] = (x1 - x0) * (y1 - y0);
+    // Count only the tiles the splat can reach above the alpha cut-off (the emit pass applies the same test).
+    let conic = vec3<f32>(c / tr.det, -b / tr.det, a / tr.det);
+    let limit = max_power(tr.opacity);
+    var count = 0u;
+    for (var ty = y0; ty < y1; ty++) {
+        for (var tx = x0; tx < x1; tx++) {
+            if (min_power_over_tile(xy, conic, tx, ty) <= limit) { count++; }
+        }
+    }
+    counts[i] = count;
 }

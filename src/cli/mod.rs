@@ -26,7 +26,7 @@ pub enum Command {
     Capture(capture::Args),
     /// Render a 3DGS PLY from one camera to PNG (and raw safetensors).
     Render(render::Args),
-    /// Benchmarks (renderer speed and memory).
+    /// Benchmarks: renderer and generator speed and memory.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
 }

@@ -94,12 +94,21 @@ pub fn forward(inputs: SplatInputs<CubeBackend>, setup: &RenderSetup) -> SplatSt
     let key_tile = scratch(&client, sort_size);
     let key_depth = scratch(&client, sort_size);
     let key_id = scratch(&client, sort_size);
-    let emit = WgslPass::new("splat_emit_intersections", EMIT, &[], one_d());
+    let emit = WgslPass::new("splat_emit_intersections", EMIT, &[COMMON], one_d());
     launch(
         &client,
         emit,
         groups_1d(n.max(sort_size - m)),
-        vec![projected.clone(), rects, offsets, info.clone(), key_tile.clone(), key_depth.clone(), key_id.clone()],
+        vec![
+            projected.clone(),
+            rects,
+            offsets,
+            info.clone(),
+            key_tile.clone(),
+            key_depth.clone(),
+            key_id.clone(),
+            cam.clone(),
+        ],
     );
 
     // 4. Bitonic sort by (tile, depth, id).
