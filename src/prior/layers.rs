@@ -192,13 +192,34 @@ pub fn conv_same(x: Tensor<4>, weight: Tensor<4>) -> Tensor<4> {
 }
 
 /// StyleGAN2's conv with up = 2 (3×3 kernel): transposed conv stride 2, then the FIR filter (gain 4) padded by 1.
+///
+/// The transposed output (2H + k − 2)² is a little larger than the result: at 512² with 128 channels it is 513² · 128
+/// floats = 128.5 MiB, just over the 128 MiB storage-binding limit of common wgpu adapters (lavapipe's included).
+/// Output channels are therefore convolved in groups whose transposed output stays under [`CONV_CHUNK_BYTES`]; each
+/// output channel depends only on its own filters, so the groups concatenate to the same result.
 pub fn conv_up2(x: Tensor<4>, weight: Tensor<4>, filter: &Tensor<2>) -> Tensor<4> {
-    let k = weight.dims()[2];
-    let y =
-        conv_transpose2d(x, weight.swap_dims(0, 1), None, ConvTransposeOptions::new([2, 2], [0, 0], [0, 0], [1, 1], 1));
-    // The transposed output is 2H + k − 2; the 4-tap FIR with padding p gives 2H + k − 5 + 2p = 2H.
-    fir_filter(y, filter, (5 - k) / 2)
+    let [n, _, h, w] = x.dims();
+    let [cout, _, k, _] = weight.dims();
+    let plane_bytes = n * (2 * h + k - 2) * (2 * w + k - 2) * 4;
+    let most = (CONV_CHUNK_BYTES / plane_bytes.max(1)).clamp(1, cout.max(1));
+    // Equal groups (128 channels at 513² → 43 + 43 + 42 rather than 63 + 63 + 2).
+    let group = cout.div_ceil(cout.div_ceil(most).max(1)).max(1);
+    let one = |x: Tensor<4>, weight: Tensor<4>| {
+        let opts = ConvTransposeOptions::new([2, 2], [0, 0], [0, 0], [1, 1], 1);
+        let y = conv_transpose2d(x, weight.swap_dims(0, 1), None, opts);
+        // The transposed output is 2H + k − 2; the 4-tap FIR with padding p gives 2H + k − 5 + 2p = 2H.
+        fir_filter(y, filter, (5 - k) / 2)
+    };
+    if group >= cout {
+        return one(x, weight);
+    }
+    let parts =
+        (0..cout).step_by(group).map(|o0| one(x.clone(), weight.clone().narrow(0, o0, group.min(cout - o0)))).collect();
+    Tensor::cat(parts, 1)
 }
+
+/// Largest transposed-convolution output [`conv_up2`] produces in one piece, in bytes.
+pub const CONV_CHUNK_BYTES: usize = 64 << 20;
 
 /// Depthwise true convolution with `filter` × 4 and symmetric zero padding `pad` (StyleGAN2 `upfirdn2d`, up = 1).
 pub fn fir_filter(x: Tensor<4>, filter: &Tensor<2>, pad: usize) -> Tensor<4> {

@@ -151,6 +151,21 @@ pub struct RenderJob<'a> {
     pub resolution: usize,
 }
 
+/// Largest per-chunk intermediate the renderer aims for, in bytes. wgpu adapters commonly cap one storage buffer
+/// binding at 128 MiB (lavapipe does), and the per-sample tensors of a full 128² ray batch (decoder hidden layer,
+/// merged coarse + fine features) reach 192 MiB, so rays are processed in chunks that keep every tensor under this.
+pub const RAY_CHUNK_BYTES: usize = 64 << 20;
+
+/// Rays per chunk (per camera) for `n` cameras so that no per-sample tensor exceeds [`RAY_CHUNK_BYTES`].
+pub fn ray_chunk(n: usize, s: &RenderSettings, decoder: &Decoder) -> usize {
+    let [hidden, c] = decoder.fc0.weight.val().dims();
+    let out = decoder.fc1.weight.val().dims()[0];
+    let (sc, sf) = (s.depth_resolution, s.depth_resolution_importance);
+    let widest = hidden.max(out).max(c).max(3);
+    let per_ray = (sc.max(sf) * widest).max((sc + sf) * c) * 4 * n.max(1);
+    (RAY_CHUNK_BYTES / per_ray.max(1)).max(1)
+}
+
 /// Renders `planes` [N, 3·C·D, H, W] from the cameras `labels` (N × 25 floats).
 pub fn render(
     planes: Tensor<4>,
@@ -158,6 +173,26 @@ pub fn render(
     labels: &[Vec<f32>],
     job: &RenderJob,
     rng: &mut impl Rng,
+) -> RenderOutput {
+    let chunk = ray_chunk(labels.len(), job.settings, decoder);
+    render_chunked(planes, decoder, labels, job, rng, chunk)
+}
+
+/// Rows `k0..k1` of every camera of a per-ray host array with `s` values per ray ([N, R, s] row-major).
+fn ray_rows(v: &[f32], n: usize, r: usize, s: usize, k0: usize, k1: usize) -> Vec<f32> {
+    (0..n).flat_map(|b| v[(b * r + k0) * s..(b * r + k1) * s].iter().copied()).collect()
+}
+
+/// [`render`] with at most `chunk` rays per camera through the decoder and the compositing at a time. The random
+/// draws (coarse jitter of every ray, then importance samples of every ray) are made in the same order as one full
+/// batch, and every ray's arithmetic is the same, so the result does not depend on `chunk`.
+pub fn render_chunked(
+    planes: Tensor<4>,
+    decoder: &Decoder,
+    labels: &[Vec<f32>],
+    job: &RenderJob,
+    rng: &mut impl Rng,
+    chunk: usize,
 ) -> RenderOutput {
     let s = job.settings;
     let [n, ch, h, w] = planes.dims();
@@ -168,20 +203,36 @@ pub fn render(
     let res = job.resolution;
     let r = res * res;
     let rays: Vec<Rays> = labels.iter().map(|l| rays_from_label(l, res)).collect();
+    let chunk = chunk.clamp(1, r.max(1));
+    let ranges: Vec<(usize, usize)> = (0..r).step_by(chunk).map(|k0| (k0, (k0 + chunk).min(r))).collect();
+    let sub_rays = |k0: usize, k1: usize| -> Vec<Rays> {
+        rays.iter().map(|ray| Rays { origins: ray.origins[k0..k1].to_vec(), dirs: ray.dirs[k0..k1].to_vec() }).collect()
+    };
 
     let sc = s.depth_resolution;
     let coarse: Vec<f32> = (0..n * r).flat_map(|_| stratified_depths(s, job.sampling, rng)).collect();
-    let (sig_c, feat_c) = run_model(&planes, decoder, &rays, &coarse, sc, s, &device);
-    let coarse_t = host_tensor(&coarse, [n, r, sc, 1], &device);
-    let (_, _, w_coarse) = march(
-        feat_c.clone().reshape([n, r, sc, c]),
-        sig_c.clone().reshape([n, r, sc, 1]),
-        &coarse,
-        coarse_t,
-        [n, r, sc],
-        s,
-    );
-    let w_host = w_coarse.into_data().convert::<f32>().try_into_vec::<f32>().expect("f32 weights");
+    let mut w_host = vec![0f32; n * r * (sc - 1)];
+    let mut coarse_out = Vec::with_capacity(ranges.len());
+    for &(k0, k1) in &ranges {
+        let rc = k1 - k0;
+        let t = ray_rows(&coarse, n, r, sc, k0, k1);
+        let (sig_c, feat_c) = run_model(&planes, decoder, &sub_rays(k0, k1), &t, sc, s, &device);
+        let coarse_t = host_tensor(&t, [n, rc, sc, 1], &device);
+        let (_, _, w_coarse) = march(
+            feat_c.clone().reshape([n, rc, sc, c]),
+            sig_c.clone().reshape([n, rc, sc, 1]),
+            (0.0, 0.0),
+            coarse_t,
+            [n, rc, sc],
+            s,
+        );
+        let wv = w_coarse.into_data().convert::<f32>().try_into_vec::<f32>().expect("f32 weights");
+        for b in 0..n {
+            w_host[(b * r + k0) * (sc - 1)..(b * r + k1) * (sc - 1)]
+                .copy_from_slice(&wv[b * rc * (sc - 1)..(b + 1) * rc * (sc - 1)]);
+        }
+        coarse_out.push((sig_c, feat_c));
+    }
 
     let sf = s.depth_resolution_importance;
     let fine: Vec<f32> = (0..n * r)
@@ -195,22 +246,34 @@ pub fn render(
             )
         })
         .collect();
-    let (sig_f, feat_f) = run_model(&planes, decoder, &rays, &fine, sf, s, &device);
+    // The depth clamp spans every sample of the batch, whatever the chunk.
+    let range = coarse.iter().chain(&fine).fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &t| (a.min(t), b.max(t)));
 
     let st = sc + sf;
-    let (all_depths, order) = merge_sorted(&coarse, &fine, n * r, sc, sf);
-    let idx = Tensor::<1, Int>::from_data(TensorData::new(order, [n * r * st]), &device);
-    let feats = Tensor::cat(vec![feat_c.reshape([n * r, sc, c]), feat_f.reshape([n * r, sf, c])], 1)
-        .reshape([n * r * st, c])
-        .select(0, idx.clone())
-        .reshape([n, r, st, c]);
-    let sigmas = Tensor::cat(vec![sig_c.reshape([n * r, sc, 1]), sig_f.reshape([n * r, sf, 1])], 1)
-        .reshape([n * r * st, 1])
-        .select(0, idx)
-        .reshape([n, r, st, 1]);
-    let depth_t = host_tensor(&all_depths, [n, r, st, 1], &device);
-    let (features, depth, weights) = march(feats, sigmas, &all_depths, depth_t, [n, r, st], s);
-    RenderOutput { features, depth, weights: weights.sum_dim(2).reshape([n, r, 1]) }
+    let (mut features, mut depths, mut weights) = (Vec::new(), Vec::new(), Vec::new());
+    for (&(k0, k1), (sig_c, feat_c)) in ranges.iter().zip(coarse_out) {
+        let rc = k1 - k0;
+        let tc = ray_rows(&coarse, n, r, sc, k0, k1);
+        let tf = ray_rows(&fine, n, r, sf, k0, k1);
+        let (sig_f, feat_f) = run_model(&planes, decoder, &sub_rays(k0, k1), &tf, sf, s, &device);
+        let (all_depths, order) = merge_sorted(&tc, &tf, n * rc, sc, sf);
+        let idx = Tensor::<1, Int>::from_data(TensorData::new(order, [n * rc * st]), &device);
+        let feats = Tensor::cat(vec![feat_c.reshape([n * rc, sc, c]), feat_f.reshape([n * rc, sf, c])], 1)
+            .reshape([n * rc * st, c])
+            .select(0, idx.clone())
+            .reshape([n, rc, st, c]);
+        let sigmas = Tensor::cat(vec![sig_c.reshape([n * rc, sc, 1]), sig_f.reshape([n * rc, sf, 1])], 1)
+            .reshape([n * rc * st, 1])
+            .select(0, idx)
+            .reshape([n, rc, st, 1]);
+        let depth_t = host_tensor(&all_depths, [n, rc, st, 1], &device);
+        let (f, dep, wt) = march(feats, sigmas, range, depth_t, [n, rc, st], s);
+        features.push(f);
+        depths.push(dep);
+        weights.push(wt.sum_dim(2).reshape([n, rc, 1]));
+    }
+    let join = |mut v: Vec<Tensor<3>>| if v.len() == 1 { v.pop().unwrap() } else { Tensor::cat(v, 1) };
+    RenderOutput { features: join(features), depth: join(depths), weights: join(weights) }
 }
 
 fn host_tensor<const D: usize>(data: &[f32], shape: [usize; D], device: &Device) -> Tensor<D> {
@@ -271,12 +334,13 @@ fn run_model(
     (sigma.mask_fill(mask, -1e3), feat)
 }
 
-/// Composites samples: colours [N, R, S, C], densities [N, R, S, 1], depths (host copy and tensor [N, R, S, 1]) →
-/// (features [N, R, C], depth [N, R, 1], weights [N, R, S − 1, 1]).
+/// Composites samples: colours [N, R, S, C], densities [N, R, S, 1], depths [N, R, S, 1] with `(lo, hi)` the depth
+/// range of the whole batch (the clamp of the expected depth) → (features [N, R, C], depth [N, R, 1],
+/// weights [N, R, S − 1, 1]).
 fn march(
     colors: Tensor<4>,
     densities: Tensor<4>,
-    depths_host: &[f32],
+    (lo, hi): (f32, f32),
     depths: Tensor<4>,
     [n, r, s]: [usize; 3],
     settings: &RenderSettings,
@@ -290,7 +354,6 @@ fn march(
     let weights = interval_weights(sigma, deltas);
     let rgb = (weights.clone() * colors_mid).sum_dim(2).reshape([n, r, c]);
     let total = weights.clone().sum_dim(2).reshape([n, r, 1]);
-    let (lo, hi) = depths_host.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &t| (a.min(t), b.max(t)));
     let empty = total.clone().equal_elem(0.0);
     let num = (weights.clone() * depths_mid).sum_dim(2).reshape([n, r, 1]);
     let depth = (num / total.clone().mask_fill(empty.clone(), 1.0)).mask_fill(empty, hi).clamp(lo, hi);
