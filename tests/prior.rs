@@ -631,3 +631,29 @@ fn bench_prior() {
     })
     .unwrap();
 }
+
+#[test]
+fn chunked_ray_marching_equals_the_full_batch() {
+    use avatarback::prior::generator::labels_to_host;
+    use avatarback::prior::renderer::{render_chunked, RenderJob};
+    use rand::SeedableRng;
+    let f = Fixture::load();
+    let device = Device::flex();
+    let g = f.generator(&device);
+    let ws = f.tensor::<3>("out.ws", &device).narrow(0, 0, 2);
+    let labels = labels_to_host(f.tensor::<2>("in.c", &device).narrow(0, 0, 2));
+    let planes = g.planes(ws, NoiseMode::Const);
+    let res = g.settings.neural_rendering_resolution;
+    for sampling in [Sampling::Deterministic, Sampling::Stochastic] {
+        let job = RenderJob { settings: &g.settings, sampling, resolution: res };
+        let run = |chunk: usize| {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+            let out = render_chunked(planes.clone(), &g.decoder, &labels, &job, &mut rng, chunk);
+            (host(out.features), host(out.depth), host(out.weights))
+        };
+        let full = run(res * res);
+        for chunk in [37, 64] {
+            assert_eq!(run(chunk), full, "{sampling:?}: {chunk} rays per chunk differ from one batch");
+        }
+    }
+}
