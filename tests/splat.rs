@@ -67,16 +67,16 @@ fn render_on(
 ) -> (Vec<f32>, Vec<f32>) {
     let g = cloud.to_gaussians(device);
     let out = splat::render(&g, cam, Tensor::<1>::from_floats(bg, device), opts, None);
-    let rgb = out.rgb.into_data().convert::<f32>().into_vec::<f32>().unwrap();
-    let alpha = out.alpha.into_data().convert::<f32>().into_vec::<f32>().unwrap();
-    let depth = out.depth.into_data().convert::<f32>().into_vec::<f32>().unwrap();
+    let rgb = out.rgb.into_data().convert::<f32>().try_into_vec::<f32>().unwrap();
+    let alpha = out.alpha.into_data().convert::<f32>().try_into_vec::<f32>().unwrap();
+    let depth = out.depth.into_data().convert::<f32>().try_into_vec::<f32>().unwrap();
     let mut img = Vec::with_capacity(alpha.len() * 5);
     for p in 0..alpha.len() {
         img.extend_from_slice(&rgb[p * 3..p * 3 + 3]);
         img.push(alpha[p]);
         img.push(depth[p]);
     }
-    (img, out.radii.into_data().convert::<f32>().into_vec::<f32>().unwrap())
+    (img, out.radii.into_data().convert::<f32>().try_into_vec::<f32>().unwrap())
 }
 
 /// Largest violation of |a − b| ≤ abs + rel·|b| (≤ 0 means within tolerance) and the largest absolute error.
@@ -244,14 +244,14 @@ impl Gradients for TensorRenderer {
         let wt = Tensor::<3>::from_data(TensorData::new(weights.to_vec(), [h, w, 5]), &ad);
         let l = (self.image(&g, bgt.clone(), opts) * wt).sum();
         let grads = l.backward();
-        let v = |t: Option<Tensor<2>>| t.unwrap().into_data().convert::<f32>().into_vec::<f32>().unwrap();
+        let v = |t: Option<Tensor<2>>| t.unwrap().into_data().convert::<f32>().try_into_vec::<f32>().unwrap();
         named(
             v(g.means.grad(&grads)),
             v(g.quats.grad(&grads)),
             v(g.log_scales.grad(&grads)),
-            g.logit_opacities.grad(&grads).unwrap().into_data().convert::<f32>().into_vec::<f32>().unwrap(),
-            g.sh.grad(&grads).unwrap().into_data().convert::<f32>().into_vec::<f32>().unwrap(),
-            bgt.grad(&grads).unwrap().into_data().convert::<f32>().into_vec::<f32>().unwrap(),
+            g.logit_opacities.grad(&grads).unwrap().into_data().convert::<f32>().try_into_vec::<f32>().unwrap(),
+            g.sh.grad(&grads).unwrap().into_data().convert::<f32>().try_into_vec::<f32>().unwrap(),
+            bgt.grad(&grads).unwrap().into_data().convert::<f32>().try_into_vec::<f32>().unwrap(),
         )
     }
 }
@@ -495,7 +495,7 @@ fn grad_probe_receives_the_screen_space_gradient_norm() {
     let probe = Tensor::<1>::zeros([cloud.len()], &ad).require_grad();
     let out = splat::render(&g, &cam, Tensor::zeros([3], &ad), &RenderOptions::default(), Some(probe.clone()));
     let grads = out.rgb.sum().backward();
-    let p = probe.grad(&grads).unwrap().into_data().convert::<f32>().into_vec::<f32>().unwrap();
+    let p = probe.grad(&grads).unwrap().into_data().convert::<f32>().try_into_vec::<f32>().unwrap();
     assert!(p.iter().all(|v| *v >= 0.0 && v.is_finite()));
     assert!(p.iter().any(|v| *v > 0.0));
 }

@@ -13,6 +13,9 @@
 //! backward with compare-and-swap float atomics), and an `Autodiff` arm whose backward returns the gradients with
 //! respect to the volume and the coordinates.
 
+// burn-ndarray is deprecated upstream; the design keeps it selectable, so its backend is named here on purpose.
+#![allow(deprecated)]
+
 use burn::backend::{backend_extension, tensor::FloatTensor, Dispatch, TensorMetadata};
 use burn::prelude::*;
 use burn::tensor::TensorData;

@@ -8,7 +8,7 @@
 //! number of threads.
 
 use burn::backend::tensor::{FloatTensor, IntTensor};
-use burn::backend::{ops::FloatTensorOps, ops::IntTensorOps, read_sync, Backend, TensorMetadata};
+use burn::backend::{read_sync, Backend, TensorMetadata};
 use burn::prelude::TensorData;
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;

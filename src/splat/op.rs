@@ -7,6 +7,9 @@
 //! the Gaussians receives gradients through the render. CPU backends (flex, ndarray) share [`super::cpu`]; the
 //! CubeCL backend (wgpu) runs our WGSL kernels in [`super::gpu`].
 
+// burn-ndarray is deprecated upstream; the design keeps it selectable, so its backend is named here on purpose.
+#![allow(deprecated)]
+
 use burn::backend::autodiff::{
     checkpoint::{base::Checkpointer, strategy::CheckpointStrategy},
     grads::Gradients,

@@ -65,14 +65,20 @@ impl GaussianCloud {
 
     /// Downloads renderer tensors.
     pub fn from_gaussians(g: &Gaussians) -> Self {
-        let read = |t: Tensor<2>| t.into_data().convert::<f32>().into_vec::<f32>().expect("f32 tensor");
+        let read = |t: Tensor<2>| t.into_data().convert::<f32>().try_into_vec::<f32>().expect("f32 tensor");
         let k = g.sh.dims()[1];
         let degree = (k as f32).sqrt().round() as u32 - 1;
         Self {
             means: read(g.means.clone()),
             quats: read(g.quats.clone()),
             log_scales: read(g.log_scales.clone()),
-            opacities: g.logit_opacities.clone().into_data().convert::<f32>().into_vec::<f32>().expect("f32 tensor"),
+            opacities: g
+                .logit_opacities
+                .clone()
+                .into_data()
+                .convert::<f32>()
+                .try_into_vec::<f32>()
+                .expect("f32 tensor"),
             sh: read(g.sh.clone().flatten(1, 2)),
             sh_degree: degree,
             binding: None,
