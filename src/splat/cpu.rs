@@ -402,17 +402,19 @@ pub fn backward_host(splats: &HostSplats, fwd: &HostForward, grad_image: &[f32],
     stage("reduce", &mut clock);
     let k3 = splats.k * 3;
     let (half_w, half_h) = (setup.camera.width as f32 * 0.5, setup.camera.height as f32 * 0.5);
-    let per_splat: Vec<(ParamGrads, Vec<f32>, f32)> = (0..n)
-        .into_par_iter()
-        .map(|i| {
-            let g = ProjectedGrad::unpack(&raster[i * RASTER_GRAD_STRIDE..(i + 1) * RASTER_GRAD_STRIDE]);
-            let mut d_sh = vec![0.0f32; k3];
+    // SH gradients are written in place, one K·3 chunk per splat; the rest is collected per splat.
+    let mut sh = vec![0.0f32; n * k3];
+    let per_splat: Vec<(ParamGrads, f32)> = sh
+        .par_chunks_mut(k3)
+        .enumerate()
+        .map(|(i, d_sh)| {
             if fwd.radii[i] <= 0.0 {
-                return (ParamGrads::default(), d_sh, 0.0);
+                return (ParamGrads::default(), 0.0);
             }
-            let pg = math::project_backward(&splats.params(i), setup, &g, &mut d_sh);
+            let g = ProjectedGrad::unpack(&raster[i * RASTER_GRAD_STRIDE..(i + 1) * RASTER_GRAD_STRIDE]);
+            let pg = math::project_backward(&splats.params(i), setup, &g, d_sh);
             let probe = ((g.xy.x * half_w).powi(2) + (g.xy.y * half_h).powi(2)).sqrt();
-            (pg, d_sh, probe)
+            (pg, probe)
         })
         .collect();
 
@@ -421,16 +423,15 @@ pub fn backward_host(splats: &HostSplats, fwd: &HostForward, grad_image: &[f32],
         quats: Vec::with_capacity(n * 4),
         log_scales: Vec::with_capacity(n * 3),
         opacities: Vec::with_capacity(n),
-        sh: Vec::with_capacity(n * k3),
+        sh,
         background,
         probe: Vec::with_capacity(n),
     };
-    for (pg, d_sh, probe) in per_splat {
+    for (pg, probe) in per_splat {
         out.means.extend_from_slice(&pg.mean.to_array());
         out.quats.extend_from_slice(&pg.quat);
         out.log_scales.extend_from_slice(&pg.log_scale.to_array());
         out.opacities.push(pg.logit_opacity);
-        out.sh.extend_from_slice(&d_sh);
         out.probe.push(probe);
     }
     stage("project backward", &mut clock);
