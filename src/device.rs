@@ -41,22 +41,43 @@ pub fn open(backend: Backend) -> anyhow::Result<Device> {
 }
 
 /// The wgpu device, or an error when no adapter can be initialised.
+///
+/// Adapters are enumerated through wgpu itself first (Vulkan, Metal or DX12, the APIs CubeCL runs on), so a machine
+/// without one gets an error instead of burn's panic, and no process-wide panic hook has to be swapped (which would
+/// race with other threads). Then one tiny computation checks that the adapter really works.
 pub fn open_wgpu() -> anyhow::Result<Device> {
-    let device = Device::wgpu(DeviceKind::DefaultDevice);
-    let probe = device.clone();
-    let previous_hook = std::panic::take_hook();
-    std::panic::set_hook(Box::new(|_| {}));
-    let result = std::panic::catch_unwind(move || {
-        let t = Tensor::<1>::from_floats([1.0, 2.0], &probe);
-        t.sum().into_scalar::<f32>()
-    });
-    std::panic::set_hook(previous_hook);
-    match result {
-        Ok(v) if v == 3.0 => Ok(device),
-        Ok(v) => anyhow::bail!("the wgpu device computed 1 + 2 = {v}; the adapter is broken"),
-        Err(_) => anyhow::bail!(
+    if !has_wgpu_adapter() {
+        anyhow::bail!(
             "no wgpu adapter could be initialised (install a Vulkan driver, e.g. mesa-vulkan-drivers for lavapipe)"
-        ),
+        );
+    }
+    let device = Device::wgpu(DeviceKind::DefaultDevice);
+    let t = Tensor::<1>::from_floats([1.0, 2.0], &device);
+    match t.sum().into_scalar::<f32>() {
+        v if v == 3.0 => Ok(device),
+        v => anyhow::bail!("the wgpu device computed 1 + 2 = {v}; the adapter is broken"),
+    }
+}
+
+/// Whether wgpu sees at least one adapter of a primary API (probed once per process).
+fn has_wgpu_adapter() -> bool {
+    static FOUND: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *FOUND.get_or_init(|| {
+        use cubecl::wgpu::wgpu;
+        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+        !block_on(instance.enumerate_adapters(wgpu::Backends::PRIMARY)).is_empty()
+    })
+}
+
+/// Drives a future that native wgpu resolves without an event loop.
+fn block_on<F: std::future::Future>(future: F) -> F::Output {
+    let mut future = std::pin::pin!(future);
+    let mut cx = std::task::Context::from_waker(std::task::Waker::noop());
+    loop {
+        if let std::task::Poll::Ready(v) = future.as_mut().poll(&mut cx) {
+            return v;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(1));
     }
 }
 

@@ -7,15 +7,20 @@
 //! own WGSL kernels, inside one autodiff graph.
 //!
 //! Modules follow the architecture: [`splat`] renders Gaussians, [`head`] is the parametric head model, [`avatar`]
-//! binds and trains Gaussians on it, [`prior`] is the tri-plane generator, [`data`] reads and writes datasets and
-//! files, [`metrics`] scores images, [`cli`] is the command line.
+//! binds and trains Gaussians on it, [`pipeline`] runs the stages of a fit, [`prior`] is the tri-plane generator,
+//! [`data`] reads and writes datasets, [`metrics`] scores images, [`cli`] is the command line; [`files`] writes
+//! outputs atomically, [`error`] classifies errors for exit codes and [`failpoint`] lets tests crash the process.
 
 pub mod avatar;
 pub mod cli;
 pub mod data;
 pub mod device;
 pub mod error;
+pub mod failpoint;
+pub mod files;
 pub mod head;
 pub mod metrics;
+pub mod pipeline;
 pub mod prior;
 pub mod splat;
+pub mod tensor_ops;

@@ -5,7 +5,7 @@ use clap::Parser;
 fn main() {
     let cli = avatarback::cli::Cli::parse();
     if let Err(err) = avatarback::cli::run(cli) {
-        eprintln!("error: {err:#}");
+        eprintln!("error: {}", avatarback::error::one_line(&format!("{err:#}")));
         std::process::exit(avatarback::error::exit_code(&err));
     }
 }

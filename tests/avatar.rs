@@ -7,11 +7,16 @@ use std::sync::OnceLock;
 use avatarback::avatar::binding::{face_frames, world_pose};
 use avatarback::avatar::checkpoint::{load_latest, write_checkpoint};
 use avatarback::avatar::densify::face_counts;
+use avatarback::avatar::optim::ParamGroup;
 use avatarback::avatar::subject::{load_subject, Subject};
-use avatarback::avatar::terms::build_terms;
-use avatarback::avatar::{fit, Avatar, FitConfig, FitOptions, Trainer};
+use avatarback::avatar::terms::{LossTerm, LrSchedule, StepContext, TermParameter};
+use avatarback::avatar::train::Recipe;
+use avatarback::avatar::{Avatar, FitConfig, Trainer};
 use avatarback::data::capture::{make_procedural_subject, CaptureConfig};
 use avatarback::head::HeadModel;
+use avatarback::pipeline::resources::Resources;
+use avatarback::pipeline::terms::build_terms;
+use avatarback::pipeline::{fit, FitOptions};
 use burn::prelude::*;
 use glam::{Mat3, Quat, Vec3};
 
@@ -119,10 +124,15 @@ fn subject(device: &Device) -> Subject {
 }
 
 fn trainer(cfg: &FitConfig, subject: &Subject) -> Trainer {
+    let terms = build_terms(&cfg.extra_losses, &Resources::default()).unwrap();
+    trainer_with_terms(cfg, subject, terms)
+}
+
+fn trainer_with_terms(cfg: &FitConfig, subject: &Subject, terms: Vec<Box<dyn LossTerm>>) -> Trainer {
     let mut rng = Trainer::seeded_rng(cfg.seed);
     let avatar = Avatar::new(subject.head.clone(), &subject.flame, cfg.train.sh_degree, &mut rng).unwrap();
-    Trainer::new(avatar, cfg, subject.train.clone(), subject.extent, build_terms(&cfg.extra_losses).unwrap(), rng)
-        .unwrap()
+    let recipe = Recipe { train: &cfg.train, render: &cfg.render };
+    Trainer::new(avatar, recipe, subject.train.clone(), subject.extent, terms, rng).unwrap()
 }
 
 /// Densification keeps every group, the binding and the statistics the same length, never empties a face, and
@@ -180,11 +190,18 @@ fn tiny_capture_trains_to_a_useful_psnr() {
     assert!(end.psnr > start.psnr + 6.0);
 }
 
-/// Train k steps, checkpoint to disk, reload into a fresh trainer, continue: bitwise equal to a straight run.
+/// Train k steps, checkpoint to disk, reload into a fresh trainer, continue: bitwise equal to a straight run, on
+/// both CPU backends.
 #[test]
 fn resumed_training_is_bitwise_identical() {
-    let device = Device::flex();
-    let subject = subject(&device);
+    #[allow(deprecated)]
+    for device in [Device::flex(), Device::ndarray()] {
+        resume_in_process(&device);
+    }
+}
+
+fn resume_in_process(device: &Device) {
+    let subject = subject(device);
     let cfg = tiny_config(70);
     let mut straight = trainer(&cfg, &subject);
     while !straight.finished() {
@@ -198,11 +215,16 @@ fn resumed_training_is_bitwise_identical() {
     write_checkpoint(dir.path(), &first.to_checkpoint(), 2).unwrap();
     drop(first);
     let loaded = load_latest(dir.path()).checkpoint.expect("checkpoint");
+    assert_eq!(loaded.step, 33);
     let mut resumed = trainer(&cfg, &subject);
     resumed.restore(&loaded).unwrap();
+    assert_eq!(resumed.step_count(), 33, "the restored trainer continues at the checkpoint's iteration");
+    let mut ran = 0;
     while !resumed.finished() {
         resumed.step();
+        ran += 1;
     }
+    assert_eq!(ran, 70 - 33);
     let (a, b) = (straight.to_checkpoint(), resumed.to_checkpoint());
     assert_eq!(a.tensors.keys().collect::<Vec<_>>(), b.tensors.keys().collect::<Vec<_>>());
     for (name, t) in &a.tensors {
@@ -210,6 +232,83 @@ fn resumed_training_is_bitwise_identical() {
     }
     assert_eq!(a.state, b.state);
     assert!(straight.avatar.len() != subject.head.num_faces(), "the window should include densification");
+}
+
+/// A term that owns a parameter: a per-channel colour gain g, loss = L1(g ⊙ render, target). The trainer must make
+/// g a leaf, send it the gradient of the same backward, step it with its own cosine schedule, and carry it through a
+/// checkpoint so a resumed run matches a straight one bit for bit.
+struct ColourGain {
+    params: Vec<TermParameter>,
+}
+
+impl ColourGain {
+    fn new(device: &Device) -> Self {
+        let value = Tensor::<2>::from_floats([[0.7, 1.0, 1.3]], device);
+        let schedule = LrSchedule::Cosine { lr: 0.005, min_lr: 0.0, steps: 40 };
+        Self { params: vec![TermParameter { group: ParamGroup::new("gain", value), schedule }] }
+    }
+}
+
+impl LossTerm for ColourGain {
+    fn name(&self) -> &str {
+        "colour_gain"
+    }
+    fn weight(&self) -> f64 {
+        0.5
+    }
+    fn parameters(&self) -> &[TermParameter] {
+        &self.params
+    }
+    fn parameters_mut(&mut self) -> &mut [TermParameter] {
+        &mut self.params
+    }
+    fn loss(&mut self, ctx: &StepContext, params: &[Tensor<2>]) -> Option<Tensor<1>> {
+        assert_eq!(params.len(), 1);
+        let gain: Tensor<3> = params[0].clone().reshape([1, 1, 3]);
+        Some(avatarback::metrics::l1_loss(ctx.render.rgb.clone() * gain, ctx.target.clone()))
+    }
+}
+
+#[test]
+fn a_loss_term_trains_its_own_parameters_and_resumes_exactly() {
+    let device = Device::flex();
+    let subject = subject(&device);
+    let cfg = tiny_config(30);
+    let gain = |t: &Trainer| t.terms()[0].parameters()[0].group.value.clone().try_into_vec_as::<f32>().unwrap();
+
+    let mut straight = trainer_with_terms(&cfg, &subject, vec![Box::new(ColourGain::new(&device))]);
+    let start = gain(&straight);
+    while !straight.finished() {
+        straight.step();
+    }
+    let end = gain(&straight);
+    // Adam moves each entry by at most about its learning rate per step; the first step by exactly lr.
+    assert!(start.iter().zip(&end).all(|(a, b)| a != b), "the gain never moved: {start:?} → {end:?}");
+    let budget: f64 = (1..30).map(|k| LrSchedule::Cosine { lr: 0.005, min_lr: 0.0, steps: 40 }.at(k)).sum();
+    assert!(start.iter().zip(&end).all(|(a, b)| ((a - b).abs() as f64) <= budget * 1.01), "{start:?} → {end:?}");
+    let p = &straight.terms()[0].parameters()[0].group;
+    assert_eq!(p.step, 29, "one Adam step per iteration but the last");
+
+    let mut first = trainer_with_terms(&cfg, &subject, vec![Box::new(ColourGain::new(&device))]);
+    for _ in 0..12 {
+        first.step();
+    }
+    let ckpt = first.to_checkpoint();
+    assert!(ckpt.tensors.contains_key("terms/colour_gain/gain/value"), "{:?}", ckpt.tensors.keys());
+    let mut resumed = trainer_with_terms(&cfg, &subject, vec![Box::new(ColourGain::new(&device))]);
+    resumed.restore(&ckpt).unwrap();
+    while !resumed.finished() {
+        resumed.step();
+    }
+    let (a, b) = (straight.to_checkpoint(), resumed.to_checkpoint());
+    for (name, t) in &a.tensors {
+        assert!(t == &b.tensors[name], "tensor {name} differs after resume");
+    }
+    assert_eq!(a.state, b.state);
+    // A checkpoint without the term's state does not fit a trainer that has the term.
+    let plain = trainer(&cfg, &subject).to_checkpoint();
+    let mut with_term = trainer_with_terms(&cfg, &subject, vec![Box::new(ColourGain::new(&device))]);
+    assert!(with_term.restore(&plain).unwrap_err().to_string().contains("terms/colour_gain/gain"));
 }
 
 /// `fit` stopped mid-run (as if killed), its newest checkpoint truncated, then resumed: the outputs are
@@ -227,6 +326,7 @@ fn fit_resume_after_kill_matches_uninterrupted_run() {
         resume: None,
         head_model: None,
         device: device.clone(),
+        backend: avatarback::device::Backend::Cpu,
         progress: false,
         stop_at,
     };
@@ -276,45 +376,110 @@ fn fit_reports_bad_input_with_exit_code_2() {
     }
 }
 
-/// The real thing: the `avatarback` process is SIGKILLed while training (right after its first checkpoint
-/// appears), resumed with `--resume`, and ends byte-identical to an uninterrupted run of the same config.
+/// Every file a finished run writes that must not depend on where it was interrupted.
+const RUN_OUTPUTS: [&str; 9] = [
+    "avatar.safetensors",
+    "point_cloud.ply",
+    "metrics.json",
+    "reconstruct/curve.json",
+    "reconstruct/training_curve.png",
+    "training_curve.png",
+    "turntable.png",
+    "turntable/az_000.png",
+    "turntable/az_180.png",
+];
+
+/// The real thing: the `avatarback` process SIGKILLs itself at exact points (`AVATARBACK_KILL_AT`) — half-way
+/// through writing a checkpoint, inside densification, during validation, between the stage and the exports, and
+/// half-way through a turntable frame — then `fit --resume` finishes it. Each resumed run must load the checkpoint
+/// the kill left behind (recorded in `reconstruct/done.json`), run only the remaining iterations, and end with every
+/// output byte-identical to an uninterrupted run. One case runs on ndarray.
 #[test]
-fn sigkilled_fit_resumes_to_the_same_result() {
+fn sigkilled_fit_resumes_from_the_right_checkpoint_to_the_same_result() {
     let bin = env!("CARGO_BIN_EXE_avatarback");
     let dir = tempfile::tempdir().unwrap();
     let mut cfg = tiny_config(80);
     cfg.checkpoint.interval = 7;
+    cfg.checkpoint.keep = 3;
     let cfg_path = dir.path().join("tiny.toml");
     std::fs::write(&cfg_path, cfg.to_toml()).unwrap();
-    let fit_cmd = |out: &str| {
+    let fit_cmd = |out: &str, device: &str| {
         let mut c = std::process::Command::new(bin);
         c.arg("fit").arg("--quiet").arg("--config").arg(&cfg_path).arg("--data").arg(tiny_capture());
-        c.arg("--out").arg(dir.path().join(out));
+        c.arg("--device").arg(device).arg("--out").arg(dir.path().join(out));
+        c.env_remove(avatarback::failpoint::KILL_AT_VAR);
         c
     };
-    let straight = fit_cmd("straight").output().unwrap();
-    assert!(straight.status.success(), "{}", String::from_utf8_lossy(&straight.stderr));
+    let done = |run: &Path| -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(run.join("reconstruct/done.json")).unwrap()).unwrap()
+    };
+    // (kill point, backend, checkpoint the resume must load; None = training was already complete)
+    let cases: [(&str, &str, Option<u64>); 6] = [
+        ("write:ckpt-00000021.safetensors", "cpu", Some(14)),
+        ("write:ckpt-00000028.json", "cpu", Some(21)),
+        ("densify@45", "cpu", Some(42)),
+        ("eval@60", "cpu", Some(56)),
+        ("stage-done:reconstruct", "cpu", None),
+        ("write:az_180.png", "ndarray", None),
+    ];
+    let mut straight_dirs = std::collections::HashMap::new();
+    for (point, device, from) in cases {
+        let straight_dir = straight_dirs.entry(device).or_insert_with(|| {
+            let out = format!("straight-{device}");
+            let run = fit_cmd(&out, device).output().unwrap();
+            assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+            let run_dir = dir.path().join(out).join(&cfg.name);
+            assert_eq!(done(&run_dir)["resumed_from_step"], serde_json::Value::Null);
+            assert_eq!(done(&run_dir)["iterations_last_session"], 80);
+            run_dir
+        });
+        let out = format!("killed-{}", point.replace([':', '@', '.'], "_"));
+        let killed = fit_cmd(&out, device).env(avatarback::failpoint::KILL_AT_VAR, point).output().unwrap();
+        use std::os::unix::process::ExitStatusExt;
+        assert_eq!(killed.status.signal(), Some(9), "{point}: not killed ({:?})", killed.status);
+        let run_dir = dir.path().join(&out).join(&cfg.name);
+        assert!(!run_dir.join("metrics.json").exists() || from.is_none(), "{point}: killed too late");
+        let done_before = std::fs::read(run_dir.join("reconstruct/done.json")).ok();
 
-    let mut child = fit_cmd("killed").stderr(std::process::Stdio::null()).spawn().unwrap();
-    let run_dir = dir.path().join("killed").join(&cfg.name);
-    let ckpts = run_dir.join("reconstruct/checkpoints");
-    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(300);
-    while !ckpts.join("ckpt-00000007.json").exists() {
-        assert!(std::time::Instant::now() < deadline, "no checkpoint appeared");
-        assert!(child.try_wait().unwrap().is_none(), "the run ended before it could be killed");
-        std::thread::sleep(std::time::Duration::from_millis(20));
+        let resumed = std::process::Command::new(bin)
+            .args(["fit", "--quiet", "--resume"])
+            .arg(&run_dir)
+            .env_remove(avatarback::failpoint::KILL_AT_VAR)
+            .output()
+            .unwrap();
+        assert!(resumed.status.success(), "{point}: {}", String::from_utf8_lossy(&resumed.stderr));
+        match from {
+            Some(step) => {
+                assert!(done_before.is_none(), "{point}: the stage had already finished");
+                let d = done(&run_dir);
+                assert_eq!(d["resumed_from_step"], step, "{point}: resumed from the wrong checkpoint");
+                assert_eq!(d["iterations_last_session"], 80 - step, "{point}: ran the wrong number of iterations");
+            }
+            None => {
+                let after = std::fs::read(run_dir.join("reconstruct/done.json")).unwrap();
+                assert_eq!(done_before.as_deref(), Some(&after[..]), "{point}: the finished stage ran again");
+            }
+        }
+        for file in RUN_OUTPUTS {
+            let a = std::fs::read(straight_dir.join(file)).unwrap();
+            let b = std::fs::read(run_dir.join(file)).unwrap_or_else(|e| panic!("{point}: {file}: {e}"));
+            assert!(a == b, "{point}: {file} differs after SIGKILL and resume");
+        }
+        let leftovers: Vec<_> = walk(&run_dir).into_iter().filter(|p| p.to_string_lossy().contains(".tmp-")).collect();
+        assert!(leftovers.is_empty(), "{point}: temporary files left: {leftovers:?}");
     }
-    child.kill().unwrap(); // SIGKILL on Unix
-    child.wait().unwrap();
-    assert!(!run_dir.join("metrics.json").exists(), "killed too late to test anything");
+}
 
-    let resumed =
-        std::process::Command::new(bin).arg("fit").arg("--quiet").arg("--resume").arg(&run_dir).output().unwrap();
-    assert!(resumed.status.success(), "{}", String::from_utf8_lossy(&resumed.stderr));
-    let straight_dir = dir.path().join("straight").join(&cfg.name);
-    for file in ["avatar.safetensors", "point_cloud.ply", "metrics.json", "reconstruct/curve.json"] {
-        let a = std::fs::read(straight_dir.join(file)).unwrap();
-        let b = std::fs::read(run_dir.join(file)).unwrap();
-        assert!(a == b, "{file} differs after SIGKILL and resume");
+/// Every file under `dir`.
+fn walk(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+        let p = e.path();
+        if p.is_dir() {
+            out.extend(walk(&p));
+        } else {
+            out.push(p);
+        }
     }
+    out
 }

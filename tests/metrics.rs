@@ -5,7 +5,7 @@ use avatarback::metrics::{psnr, ssim, ssim_tensor, PsnrMode};
 use burn::prelude::*;
 
 fn load(name: &str) -> (Vec<f32>, usize, usize) {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/fixtures/lpips").join(name);
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/perceptual_similarity").join(name);
     let img = image::open(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display())).to_rgb8();
     let (w, h) = img.dimensions();
     (img.as_raw().iter().map(|&v| v as f32 / 255.0).collect(), h as usize, w as usize)

@@ -1,14 +1,14 @@
 //! Conformance and unit tests of the PanoHead port (`avatarback::prior`).
 //!
-//! The conformance tests load a reference fixture made by running PanoHead's own code (default
-//! `../shared/fixtures/panohead/tiny_a.safetensors`, or `AVATARBACK_PANOHEAD_FIXTURE`), take every setting from its
-//! tensors and metadata, and compare outputs and gradients. Tolerances: max abs error within 1e-5 × the tensor's max
+//! The conformance tests load the reference vectors made by running PanoHead's own code (every
+//! `tests/fixtures/panohead/tiny_*.safetensors`, or the comma-separated files of `AVATARBACK_PANOHEAD_FIXTURE`),
+//! take every setting from each file's tensors and metadata, and compare outputs and gradients. Tolerances: max abs error within 1e-5 × the tensor's max
 //! magnitude, for outputs and gradients alike (the targets are 1e-4 and 1e-3; tiny_a reaches about 1e-6).
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-use avatarback::prior::camera::{camera_from_label, label, label_from_camera, orbit_label};
+use avatarback::prior::camera::{camera_from_label, label, label_from_camera, orbit_label, sampler_label};
 use avatarback::prior::config::{NoiseMode, Sampling};
 use avatarback::prior::generator::{Generator, SynthesisOptions};
 use avatarback::prior::layers::{conv_up2, demodulation_coefficients, upsample2d};
@@ -24,23 +24,57 @@ use glam::Vec3;
 const OUT_TOL: f32 = 1e-5;
 /// Gradient tolerance: max |got − want| ≤ GRAD_TOL × max |want| (tiny_a reaches ≤ 1.6e−6 on flex).
 const GRAD_TOL: f32 = 1e-5;
+/// Gradient tolerance on wgpu (lavapipe): measured ratios are ≤ 3e-6 on tiny_c but up to 3.9e-5 (d/dws) and 3.0e-4
+/// (one backbone weight) on tiny_a and 1.2e-4 on tiny_d, against ≤ 1.6e-6 on flex. The forward agrees to 2e-6, so
+/// the gap is in the backward (not the select limit, which `select_rows` removes); not yet explained.
+const GRAD_TOL_WGPU: f32 = 1e-3;
 
-fn fixture_path() -> PathBuf {
+const FIXTURE_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/panohead");
+
+/// The vectors to check: `AVATARBACK_PANOHEAD_FIXTURE` (comma-separated paths) or every vendored `tiny_*` file.
+fn fixture_paths() -> Vec<PathBuf> {
     match std::env::var("AVATARBACK_PANOHEAD_FIXTURE") {
-        Ok(p) if !p.is_empty() => PathBuf::from(p),
-        _ => PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/fixtures/panohead/tiny_a.safetensors")),
+        Ok(p) if !p.trim().is_empty() => p.split(',').map(|s| PathBuf::from(s.trim())).collect(),
+        _ => {
+            let mut paths: Vec<PathBuf> = std::fs::read_dir(FIXTURE_DIR)
+                .expect("tests/fixtures/panohead exists")
+                .map(|e| e.unwrap().path())
+                .filter(|p| {
+                    let name = p.file_name().unwrap().to_string_lossy();
+                    name.starts_with("tiny_") && name.ends_with(".safetensors")
+                })
+                .collect();
+            paths.sort();
+            assert!(paths.len() >= 3, "expected tiny_a, tiny_c and tiny_d in {FIXTURE_DIR}");
+            paths
+        }
     }
+}
+
+/// The first vector (for unit tests that need one real generator, not conformance).
+fn fixture_path() -> PathBuf {
+    fixture_paths().remove(0)
+}
+
+/// Every vector, loaded.
+fn fixtures() -> Vec<Fixture> {
+    fixture_paths().into_iter().map(Fixture::load_from).collect()
 }
 
 /// Every tensor of the fixture file by its full name, plus the metadata.
 struct Fixture {
+    path: PathBuf,
     tensors: HashMap<String, (Vec<usize>, Vec<f32>)>,
     meta: HashMap<String, String>,
 }
 
 impl Fixture {
     fn load() -> Self {
-        let bytes = std::fs::read(fixture_path()).expect("fixture readable");
+        Self::load_from(fixture_path())
+    }
+
+    fn load_from(path: PathBuf) -> Self {
+        let bytes = std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         let (_, header) = safetensors::SafeTensors::read_metadata(&bytes).unwrap();
         let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
         let mut tensors = HashMap::new();
@@ -49,7 +83,8 @@ impl Fixture {
             let data = view.data().chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
             tensors.insert(name, (view.shape().to_vec(), data));
         }
-        Self { tensors, meta: header.metadata().clone().unwrap_or_default() }
+        eprintln!("fixture {}", path.display());
+        Self { path, tensors, meta: header.metadata().clone().unwrap_or_default() }
     }
 
     fn get(&self, name: &str) -> &(Vec<usize>, Vec<f32>) {
@@ -84,9 +119,9 @@ impl Fixture {
     /// The generator with the fixture's rendering settings. Sample counts are not in the fixture metadata; they are
     /// read from `depth_resolution[_importance]` when present, else the fixture format's documented 12 + 12.
     fn generator(&self, device: &Device) -> Generator {
-        let path = fixture_path();
-        let weights = WeightMap::load(&path).expect("fixture weights load");
-        let mut g = Generator::from_weights(&weights, &path, device).expect("fixture builds");
+        let path = &self.path;
+        let weights = WeightMap::load(path).expect("fixture weights load");
+        let mut g = Generator::from_weights(&weights, path, device).expect("fixture builds");
         g.settings.depth_resolution = self.meta_f32("depth_resolution").map(|v| v as usize).unwrap_or(12);
         g.settings.depth_resolution_importance =
             self.meta_f32("depth_resolution_importance").map(|v| v as usize).unwrap_or(12);
@@ -135,89 +170,164 @@ fn psi(f: &Fixture) -> f32 {
 
 #[test]
 fn fixture_forward_matches_panohead_cpu() {
-    let f = Fixture::load();
-    let device = Device::flex();
-    let g = f.generator(&device);
-    let z = f.tensor::<2>("in.z", &device);
-    let c_cond = f.tensor::<2>("in.c_cond", &device);
-    let c = f.tensor::<2>("in.c", &device);
-    let ws = g.mapping(z.clone(), c_cond, psi(&f), None);
+    for f in fixtures() {
+        forward_matches(&f, &Device::flex());
+    }
+}
+
+fn forward_matches(f: &Fixture, device: &Device) {
+    let g = f.generator(device);
+    let z = f.tensor::<2>("in.z", device);
+    let c_cond = f.tensor::<2>("in.c_cond", device);
+    let c = f.tensor::<2>("in.c", device);
+    let ws = g.mapping(z.clone(), c_cond, psi(f), None);
     assert_close("out.ws", &host(ws), &f.get("out.ws").1, OUT_TOL);
-    let delta = g.delta_c(z.clone(), c.clone(), psi(&f), None);
+    let delta = g.delta_c(z.clone(), c.clone(), psi(f), None);
     assert_close("out.delta_c", &host(delta), &f.get("out.delta_c").1, OUT_TOL);
-    let adapted = g.adapt_camera(z, c.clone(), psi(&f), None);
+    let adapted = g.adapt_camera(z, c.clone(), psi(f), None);
     assert_close("out.c_adapted", &host(adapted), &f.get("out.c_adapted").1, OUT_TOL);
 
-    let ws = f.tensor::<3>("out.ws", &device);
+    let ws = f.tensor::<3>("out.ws", device);
     let out = g.synthesis(ws, c, &f.options());
     assert_close("out.planes", &host(out.planes.clone().unwrap()), &f.get("out.planes").1, OUT_TOL);
     assert_close("out.image_mask", &host(out.image_mask.clone()), &f.get("out.image_mask").1, OUT_TOL);
     assert_close("out.image_depth", &host(out.image_depth.clone()), &f.get("out.image_depth").1, OUT_TOL);
     assert_close("out.image_raw", &host(out.image_raw.clone()), &f.get("out.image_raw").1, OUT_TOL);
     assert_close("out.image", &host(out.image.clone()), &f.get("out.image").1, OUT_TOL);
-    let loss = (out.image * f.tensor::<4>("in.R_image", &device)).sum()
-        + (out.image_raw * f.tensor::<4>("in.R_image_raw", &device)).sum();
+    let loss = (out.image * f.tensor::<4>("in.R_image", device)).sum()
+        + (out.image_raw * f.tensor::<4>("in.R_image_raw", device)).sum();
     assert_close("out.loss", &host(loss), &f.get("out.loss").1, OUT_TOL);
 }
 
-#[test]
-fn fixture_gradients_match_panohead_cpu() {
-    let f = Fixture::load();
-    let device = Device::flex().autodiff();
-    let g = f.generator(&device);
-    let ws = f.tensor::<3>("out.ws", &device).require_grad();
-    let c = f.tensor::<2>("in.c", &device);
+/// d loss / d ws and the stored parameter gradients of `f` on `device` (an autodiff device).
+fn gradients_match(f: &Fixture, device: &Device, tol: f32) {
+    let g = f.generator(device);
+    let ws = f.tensor::<3>("out.ws", device).require_grad();
+    let c = f.tensor::<2>("in.c", device);
     let out = g.synthesis(ws.clone(), c, &f.options());
-    let loss = (out.image * f.tensor::<4>("in.R_image", &device)).sum()
-        + (out.image_raw * f.tensor::<4>("in.R_image_raw", &device)).sum();
+    let loss = (out.image * f.tensor::<4>("in.R_image", device)).sum()
+        + (out.image_raw * f.tensor::<4>("in.R_image_raw", device)).sum();
     let grads = loss.backward();
-    assert_close("grad.ws", &host(ws.grad(&grads).expect("ws grad")), &f.get("grad.ws").1, GRAD_TOL);
+    assert_close("grad.ws", &host(ws.grad(&grads).expect("ws grad")), &f.get("grad.ws").1, tol);
     let mut names: Vec<&String> = f.tensors.keys().filter(|k| k.starts_with("grad.") && *k != "grad.ws").collect();
     names.sort();
     assert!(!names.is_empty());
     for name in names {
         let param = name.trim_start_matches("grad.");
         let got = g.param_grad(param, &grads).unwrap_or_else(|| panic!("no gradient for {param}"));
-        assert_close(name, &got, &f.get(name).1, GRAD_TOL);
+        assert_close(name, &got, &f.get(name).1, tol);
     }
 }
 
 #[test]
-fn fixture_forward_matches_on_wgpu() {
+fn fixture_gradients_match_panohead_cpu() {
+    for f in fixtures() {
+        gradients_match(&f, &Device::flex().autodiff(), GRAD_TOL);
+    }
+}
+
+#[test]
+fn fixture_forward_and_gradients_match_on_wgpu() {
     let Some(device) = avatarback::device::wgpu_for_tests() else { return };
+    for f in fixtures() {
+        forward_matches(&f, &device);
+        gradients_match(&f, &device.clone().autodiff(), GRAD_TOL_WGPU);
+    }
+}
+
+/// The nrr = SR-input vector (`tiny_d`) only matches with PanoHead's in-place aliasing reproduced; with it off the
+/// raw image differs from PanoHead's by exactly block 0's ToRGB, and the final image does not change.
+#[test]
+fn inplace_alias_quirk_is_what_makes_the_nrr_equal_case_match() {
+    let device = Device::flex();
+    let mut checked = 0;
+    for f in fixtures() {
+        let mut g = f.generator(&device);
+        let nrr = f.meta_f32("neural_rendering_resolution").unwrap_or(0.0) as usize;
+        let aliased = nrr == g.superres.input_resolution && !g.superres.blocks[0].up;
+        let ws = f.tensor::<3>("out.ws", &device);
+        let c = f.tensor::<2>("in.c", &device);
+        g.settings.sr_inplace_alias = false;
+        let plain = g.synthesis(ws.clone(), c.clone(), &f.options());
+        g.settings.sr_inplace_alias = true;
+        let quirk = g.synthesis(ws, c, &f.options());
+        assert_eq!(host(plain.image.clone()), host(quirk.image.clone()), "the final image never changes");
+        let (p, q) = (host(plain.image_raw), host(quirk.image_raw));
+        let want = &f.get("out.image_raw").1;
+        let err = |a: &[f32]| a.iter().zip(want).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+        if aliased {
+            checked += 1;
+            let scale = want.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+            assert!(err(&q) <= OUT_TOL * scale, "aliased vector with the quirk: {} of {scale}", err(&q));
+            assert!(err(&p) > 100.0 * err(&q), "without the quirk: {} vs {}", err(&p), err(&q));
+        } else {
+            assert_eq!(p, q, "without aliasing the option changes nothing");
+        }
+    }
+    if std::env::var("AVATARBACK_PANOHEAD_FIXTURE").is_err() {
+        assert!(checked >= 1, "the vendored vectors include the nrr = SR-input case");
+    }
+}
+
+#[test]
+fn truncation_with_a_cutoff_blends_only_the_first_rows() {
     let f = Fixture::load();
+    let device = Device::flex();
     let g = f.generator(&device);
-    // One view keeps lavapipe fast; the CPU result of the same view is the reference.
-    let ws = f.tensor::<3>("out.ws", &device).narrow(0, 0, 1);
-    let c = f.tensor::<2>("in.c", &device).narrow(0, 0, 1);
-    let out = g.synthesis(ws, c, &f.options());
-    let take = |name: &str| {
-        let (shape, data) = f.get(name);
-        let per = data.len() / shape[0];
-        data[..per].to_vec()
-    };
-    assert_close("wgpu out.planes", &host(out.planes.unwrap()), &take("out.planes"), OUT_TOL);
-    assert_close("wgpu out.image_raw", &host(out.image_raw), &take("out.image_raw"), OUT_TOL);
-    assert_close("wgpu out.image", &host(out.image), &take("out.image"), OUT_TOL);
+    let z = f.tensor::<2>("in.z", &device);
+    let c = f.tensor::<2>("in.c_cond", &device);
+    let free = host(g.mapping(z.clone(), c.clone(), 1.0, None));
+    let avg = f.get("param.backbone.mapping.w_avg").1.clone();
+    let (psi, cutoff) = (0.5f32, 3usize);
+    let cut = host(g.mapping(z, c, psi, Some(cutoff)));
+    let [n, rows, wd] = [f.get("out.ws").0[0], f.get("out.ws").0[1], f.get("out.ws").0[2]];
+    for b in 0..n {
+        for r in 0..rows {
+            for k in 0..wd {
+                let i = (b * rows + r) * wd + k;
+                let want = if r < cutoff { avg[k] + psi * (free[i] - avg[k]) } else { free[i] };
+                assert!((cut[i] - want).abs() <= 1e-6 * want.abs().max(1.0), "row {r}: {} vs {want}", cut[i]);
+            }
+        }
+    }
+}
+
+#[test]
+fn transposed_conv_channel_chunks_equal_one_piece() {
+    use avatarback::prior::layers::{conv_up2, conv_up2_chunked, CONV_CHUNK_BYTES};
+    let device = Device::flex();
+    let filter = Tensor::<2>::from_floats([[1.0, 3.0, 3.0, 1.0]], &device);
+    let filter = filter.clone().transpose().matmul(filter).div_scalar(64.0);
+    // 64 output planes of 513² floats are 67 MB, over the real chunk limit: conv_up2 takes two pieces.
+    let x = Tensor::<4>::random([1, 1, 256, 256], burn::tensor::Distribution::Normal(0.0, 1.0), &device);
+    let w = Tensor::<4>::random([64, 1, 3, 3], burn::tensor::Distribution::Normal(0.0, 1.0), &device);
+    assert!(64 * 513 * 513 * 4 > CONV_CHUNK_BYTES);
+    let whole = host(conv_up2_chunked(x.clone(), w.clone(), &filter, usize::MAX));
+    assert_eq!(host(conv_up2(x.clone(), w.clone(), &filter)), whole, "real chunk limit");
+    // Unequal tails: 5 channels in pieces of 2, 2, 1.
+    let w5 = w.narrow(0, 0, 5);
+    let small = host(conv_up2_chunked(x.clone(), w5.clone(), &filter, usize::MAX));
+    assert_eq!(host(conv_up2_chunked(x, w5, &filter, 2 * 513 * 513 * 4)), small, "2-channel pieces");
 }
 
 #[test]
 fn fixture_cameras_follow_the_lookat_sampler() {
-    let f = Fixture::load();
-    let yaws = f.meta_list("yaws_deg").expect("yaws in metadata");
-    let pitches = f.meta_list("pitch_offsets_rad").unwrap_or(vec![0.0; yaws.len()]);
-    let c = &f.get("in.c").1;
-    for (i, (yaw, pitch)) in yaws.iter().zip(&pitches).enumerate() {
-        let l = orbit_label(yaw.to_radians(), *pitch, Vec3::ZERO, 2.7);
-        assert_close(&format!("in.c[{i}]"), &l, &c[i * 25..(i + 1) * 25], 1e-5);
+    for f in fixtures() {
+        let yaws = f.meta_list("yaws_deg").expect("yaws in metadata");
+        let pitches = f.meta_list("pitch_offsets_rad").unwrap_or(vec![0.0; yaws.len()]);
+        let c = &f.get("in.c").1;
+        for (i, (yaw, pitch)) in yaws.iter().zip(&pitches).enumerate() {
+            let l = sampler_label(yaw.to_radians(), *pitch, Vec3::ZERO, 2.7);
+            assert_close(&format!("in.c[{i}]"), &l, &c[i * 25..(i + 1) * 25], 1e-5);
+        }
+        let front = orbit_label(0.0, 0.0, Vec3::ZERO, 2.7);
+        assert_close("in.c_cond[0]", &front, &f.get("in.c_cond").1[..25], 1e-5);
     }
-    let front = orbit_label(0.0, 0.0, Vec3::ZERO, 2.7);
-    assert_close("in.c_cond[0]", &front, &f.get("in.c_cond").1[..25], 1e-5);
 }
 
 #[test]
 fn released_architecture_has_the_documented_295_keys() {
-    let doc = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/docs/generator.md")).unwrap();
+    let doc = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/generator.md")).unwrap();
     let mut documented: Vec<(String, Vec<usize>)> = Vec::new();
     for line in doc.lines() {
         let mut parts = line.split_whitespace();
@@ -656,4 +766,30 @@ fn chunked_ray_marching_equals_the_full_batch() {
             assert_eq!(run(chunk), full, "{sampling:?}: {chunk} rays per chunk differ from one batch");
         }
     }
+}
+
+/// burn-wgpu's `select` backward drops indices past 65 535; `select_rows` (used by the ray marcher and the avatar's
+/// face frames) must give the CPU's gradient on wgpu at 73 728 indices, where a plain `select` does not.
+#[test]
+fn select_rows_gradients_match_the_cpu_past_65535_indices() {
+    use avatarback::tensor_ops::select_rows;
+    let Some(wd) = avatarback::device::wgpu_for_tests() else { return };
+    let (rows, count, cols) = (200usize, 73_728usize, 5usize);
+    let data = random_vec(rows * cols, 3);
+    let idx: Vec<i32> = (0..count).map(|i| ((i * 7919) % rows) as i32).collect();
+    let r = random_vec(count * cols, 4);
+    let run = |device: &Device, chunked: bool| {
+        let x = Tensor::<2>::from_data(TensorData::new(data.clone(), [rows, cols]), device).require_grad();
+        let w = Tensor::<2>::from_data(TensorData::new(r.clone(), [count, cols]), device);
+        let i = Tensor::<1, Int>::from_data(TensorData::new(idx.clone(), [count]), device);
+        let y = if chunked { select_rows(x.clone(), i) } else { x.clone().select(0, i) };
+        host(x.grad(&(y * w).sum().backward()).unwrap())
+    };
+    let want = run(&Device::flex().autodiff(), false);
+    // On the CPU, chunks only regroup the scatter-add's sums (rounding-level differences).
+    assert_close("cpu select_rows gradient", &run(&Device::flex().autodiff(), true), &want, 1e-6);
+    assert_close("wgpu select_rows gradient", &run(&wd.clone().autodiff(), true), &want, 1e-6);
+    let plain = run(&wd.autodiff(), false);
+    let err = plain.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+    eprintln!("plain select on wgpu: max abs err {err:e} (the backend limit this works around; 0 once fixed upstream)");
 }

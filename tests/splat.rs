@@ -6,7 +6,7 @@ use avatarback::splat::{self, Camera, Gaussians, RenderOptions, RenderSetup};
 use burn::prelude::*;
 use glam::{Mat4, Vec3};
 
-const FIXTURES: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/fixtures/gsplat");
+const FIXTURES: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/gsplat");
 
 // ---- helpers ------------------------------------------------------------------------------------------------------
 
@@ -487,17 +487,55 @@ fn cpu_render_is_bitwise_deterministic_across_thread_counts() {
     }
 }
 
+/// The probe's gradient is INRIA's densification statistic, ‖∂L/∂μ₂D‖ with μ₂D in NDC units (pixel gradients times
+/// W/2 and H/2), the scale GaussianAvatars' 0.0002 threshold is set for. Shifting the principal point by δ shifts
+/// every projected mean by δ pixels and nothing else (the 2-D covariance, depth and SH direction do not depend on
+/// cx, cy), so in a one-splat scene central differences of the loss in cx and cy are the pixel-space mean gradient,
+/// computed without any of the renderer's backward code.
 #[test]
-fn grad_probe_receives_the_screen_space_gradient_norm() {
-    let (cloud, cam) = fd_scene();
+fn grad_probe_is_the_ndc_mean_gradient_norm_by_finite_differences() {
+    let (scene, cam) = fd_scene();
+    let opts = fd_options();
     let ad = Device::flex().autodiff();
-    let g = cloud.to_gaussians(&ad);
-    let probe = Tensor::<1>::zeros([cloud.len()], &ad).require_grad();
-    let out = splat::render(&g, &cam, Tensor::zeros([3], &ad), &RenderOptions::default(), Some(probe.clone()));
-    let grads = out.rgb.sum().backward();
-    let p = probe.grad(&grads).unwrap().into_data().convert::<f32>().try_into_vec::<f32>().unwrap();
-    assert!(p.iter().all(|v| *v >= 0.0 && v.is_finite()));
-    assert!(p.iter().any(|v| *v > 0.0));
+    let bg = [0.2f32, 0.4, 0.1];
+    for i in 0..3 {
+        let cloud = GaussianCloud {
+            means: scene.means[3 * i..3 * i + 3].to_vec(),
+            quats: scene.quats[4 * i..4 * i + 4].to_vec(),
+            log_scales: scene.log_scales[3 * i..3 * i + 3].to_vec(),
+            // Translucent (o ≈ 0.23), so α has fallen below 1/255 before the 3σ box that bounds a splat's pixels:
+            // the image then moves smoothly with the mean, with no pixels switching at the box edge.
+            opacities: vec![-1.2],
+            sh: scene.sh[48 * i..48 * (i + 1)].to_vec(),
+            sh_degree: 3,
+            binding: None,
+        };
+        let w = weights((cam.width * cam.height * 3) as usize);
+        let g = cloud.to_gaussians(&ad);
+        let probe = Tensor::<1>::zeros([1], &ad).require_grad();
+        let out = splat::render(&g, &cam, Tensor::from_floats(bg, &ad), &opts, Some(probe.clone()));
+        let r = Tensor::<3>::from_data(TensorData::new(w.clone(), [cam.height as usize, cam.width as usize, 3]), &ad);
+        let grads = (out.rgb * r).sum().backward();
+        let analytic = probe.grad(&grads).unwrap().into_scalar::<f32>() as f64;
+
+        let rgb_loss = |c: Camera| -> f64 {
+            let img = cpu::forward_host(&host(&cloud, bg), &RenderSetup::new(c, opts, cloud.sh_coeffs())).image;
+            img.chunks_exact(5)
+                .zip(w.chunks_exact(3))
+                .map(|(p, q)| (0..3).map(|k| p[k] as f64 * q[k] as f64).sum::<f64>())
+                .sum()
+        };
+        let eps = 1e-2f32;
+        let shifted = |dx: f32, dy: f32| Camera { cx: cam.cx + dx, cy: cam.cy + dy, ..cam };
+        let d = |a: Camera, b: Camera| (rgb_loss(a) - rgb_loss(b)) / (2.0 * eps as f64);
+        let dx = d(shifted(eps, 0.0), shifted(-eps, 0.0));
+        let dy = d(shifted(0.0, eps), shifted(0.0, -eps));
+        let numeric = ((dx * cam.width as f64 / 2.0).powi(2) + (dy * cam.height as f64 / 2.0).powi(2)).sqrt();
+        eprintln!("splat {i}: probe {analytic:.6}, finite differences {numeric:.6}");
+        assert!(numeric > 1e-3, "the splat must be visible");
+        // Measured: 0.4–1.0 % apart (the central differences carry the rasteriser's pixel-level rounding).
+        assert!((analytic - numeric).abs() <= 2e-2 * numeric, "splat {i}: {analytic} vs {numeric}");
+    }
 }
 
 // ---- the render command -------------------------------------------------------------------------------------------

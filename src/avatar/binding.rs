@@ -8,6 +8,8 @@
 
 use burn::prelude::*;
 
+use crate::tensor_ops::select_rows;
+
 /// Floor of the squared length in the normalisation, as in GaussianAvatars.
 const NORM_EPS2: f32 = 1e-20;
 
@@ -38,7 +40,7 @@ pub struct WorldPose {
 /// Frames of all faces. `vertices` [V,3]; `faces` holds the vertex indices of each face, flattened [3F].
 pub fn face_frames(vertices: Tensor<2>, faces: Tensor<1, Int>) -> FaceFrames {
     let f = faces.dims()[0] / 3;
-    let corners: Tensor<3> = vertices.select(0, faces).reshape([f, 3, 3]);
+    let corners: Tensor<3> = select_rows(vertices, faces).reshape([f, 3, 3]);
     let v0 = corner(&corners, 0);
     let v1 = corner(&corners, 1);
     let v2 = corner(&corners, 2);
@@ -65,10 +67,10 @@ pub fn world_pose(
     local_log_scales: Tensor<2>,
 ) -> WorldPose {
     let n = local_means.dims()[0];
-    let rot = frames.rotation.clone().select(0, binding.clone());
-    let k = frames.scale.clone().select(0, binding.clone()).reshape([n, 1]);
-    let centre = frames.centroid.clone().select(0, binding.clone());
-    let face_quat = frames.quaternion.clone().select(0, binding);
+    let rot = select_rows(frames.rotation.clone(), binding.clone());
+    let k = select_rows(frames.scale.clone(), binding.clone()).reshape([n, 1]);
+    let centre = select_rows(frames.centroid.clone(), binding.clone());
+    let face_quat = select_rows(frames.quaternion.clone(), binding);
     let rotated: Tensor<2> = rot.matmul(local_means.reshape([n, 3, 1])).reshape([n, 3]);
     let means = rotated * k.clone() + centre;
     let quats = quaternion_product(normalize(face_quat), normalize(local_quats));

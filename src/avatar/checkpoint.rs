@@ -10,12 +10,13 @@
 
 use std::collections::BTreeMap;
 use std::fs;
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use burn::prelude::*;
 use safetensors::tensor::{Dtype, TensorView};
+
+pub use crate::files::write_atomically;
 
 /// Format tag written into every header.
 pub const FORMAT: &str = "avatarback-checkpoint-1";
@@ -129,23 +130,6 @@ pub fn write_checkpoint(dir: &Path, ckpt: &Checkpoint, keep: usize) -> anyhow::R
     sync_dir(dir);
     prune_old(dir, keep.max(1))?;
     Ok(header_path)
-}
-
-/// Writes `bytes` to `path` through a temporary file in the same folder: write, fsync, rename.
-pub fn write_atomically(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
-    let dir = path.parent().unwrap_or(Path::new("."));
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
-    let result = (|| -> std::io::Result<()> {
-        let mut f = fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        fs::rename(&tmp, path)
-    })();
-    if result.is_err() {
-        let _ = fs::remove_file(&tmp);
-    }
-    result.with_context(|| format!("writing {}", path.display()))
 }
 
 /// Makes renames durable where the platform allows it (best effort).

@@ -163,7 +163,7 @@ impl FitConfig {
 
     /// Parses and validates a TOML text.
     pub fn from_toml(text: &str) -> Result<Self, String> {
-        let cfg: FitConfig = toml::from_str(text).map_err(|e| e.to_string())?;
+        let cfg: FitConfig = toml::from_str(text).map_err(|e| crate::error::toml_error_line(text, &e))?;
         reject_unknown_capture_keys(text)?;
         cfg.validate()?;
         Ok(cfg)
@@ -209,7 +209,7 @@ impl FitConfig {
 
 /// `CaptureConfig` accepts unknown keys; a typo in `[capture]` must not silently fall back to a default.
 fn reject_unknown_capture_keys(text: &str) -> Result<(), String> {
-    let table: toml::Table = toml::from_str(text).map_err(|e| e.to_string())?;
+    let table: toml::Table = toml::from_str(text).map_err(|e| crate::error::toml_error_line(text, &e))?;
     let Some(capture) = table.get("capture").and_then(|v| v.as_table()) else { return Ok(()) };
     let known = toml::Table::try_from(CaptureConfig::default()).map_err(|e| e.to_string())?;
     match capture.keys().find(|k| !known.contains_key(k.as_str()) && k.as_str() != "hairstyle") {

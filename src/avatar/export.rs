@@ -43,17 +43,7 @@ pub fn write_avatar(path: &Path, avatar: &Avatar) -> anyhow::Result<()> {
     write_atomically(path, &bytes)
 }
 
-/// Writes any serialisable value as pretty JSON, atomically.
-pub fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> anyhow::Result<()> {
-    write_atomically(path, &serde_json::to_vec_pretty(value)?)
-}
-
-/// Writes an RGB image as PNG through a temporary file.
-pub fn write_png(path: &Path, img: &image::RgbImage) -> anyhow::Result<()> {
-    let mut bytes = Vec::new();
-    img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)?;
-    write_atomically(path, &bytes)
-}
+pub use crate::files::{write_json, write_png};
 
 /// Number of Gaussians bound to each face (never zero after training).
 pub fn faces_covered(avatar: &Avatar) -> usize {

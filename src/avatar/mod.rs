@@ -4,8 +4,8 @@
 //! §3); [`model`] holds the bound Gaussians and the per-timestep head parameters; [`train`] is the GaussianAvatars
 //! recipe (§4: losses, learning rates, schedules, densification from [`densify`], per-timestep head fine-tuning)
 //! over the hand-written Adam of [`optim`]; [`terms`] lets later stages add supervision; [`checkpoint`] saves and
-//! restores the exact training state. [`stages`], [`reconstruct`] and [`run`] make the `fit` pipeline; [`subject`]
-//! adapts the dataset, [`evaluate`], [`export`] and [`plot`] produce metrics, files and figures.
+//! restores the exact training state; [`subject`] adapts the dataset, [`evaluate`], [`export`] and [`plot`] produce
+//! metrics, files and figures. The stages that use all this live in [`crate::pipeline`].
 
 pub mod binding;
 pub mod checkpoint;
@@ -16,15 +16,11 @@ pub mod export;
 pub mod model;
 pub mod optim;
 pub mod plot;
-pub mod reconstruct;
-pub mod run;
 pub mod schedule;
-pub mod stages;
 pub mod subject;
 pub mod terms;
 pub mod train;
 
 pub use config::FitConfig;
 pub use model::Avatar;
-pub use run::{fit, FitOptions, FitSummary, Metrics};
 pub use train::{Trainer, View};

@@ -1,14 +1,19 @@
-//! Extra supervision for the training loop: the [`LossTerm`] trait and the registry that builds terms from config.
+//! Extra supervision for the training loop: the [`LossTerm`] trait, the parameters a term may train, and the
+//! avatar's own extra terms.
 //!
-//! The trainer adds `weight · term.loss(ctx)` for every configured term to the photometric loss of the iteration,
+//! The trainer adds `weight · term.loss(ctx, params)` for every term to the photometric loss of the iteration,
 //! inside the same autodiff graph. A term sees the iteration's camera, render and target, and can pose the avatar
-//! at any timestep and render it from any camera (pseudo back views, other captures), so later AvatarBack stages add
-//! their supervision by registering a kind here and naming it in `[[extra_losses]]`, without touching the loop.
-//! Terms must be deterministic functions of the context (or checkpoint their state) so resumed runs stay exact.
+//! at any timestep and render it from any camera (pseudo back views, other captures). A term may own parameters
+//! ([`TermParameter`]: a value with its Adam state and its own learning-rate schedule, e.g. the learnable alignment
+//! of AvatarBack); the trainer makes them autodiff leaves each iteration, passes them to `loss`, steps them with
+//! the gradients of the same backward, and saves and restores them in checkpoints. Everything else a term holds
+//! must be a deterministic function of its construction, so resumed runs stay exact. The registry that builds
+//! terms from `[[extra_losses]]` (and from what earlier stages produced) is `pipeline::terms`.
 
 use burn::prelude::*;
 
 use super::config::LossTermSpec;
+use super::optim::ParamGroup;
 use crate::splat::{render, Camera, Gaussians, RenderOptions, RenderOutput};
 
 /// What a loss term can see during one iteration.
@@ -43,27 +48,64 @@ impl StepContext<'_> {
 
 /// One extra loss term.
 pub trait LossTerm {
-    /// Name for logs and curves.
+    /// Name for logs, curves and checkpoint keys (unique among a trainer's terms).
     fn name(&self) -> &str;
     /// Weight in the total loss.
     fn weight(&self) -> f64;
-    /// The unweighted loss of this iteration, or `None` when the term does not apply now.
-    fn loss(&mut self, ctx: &StepContext) -> Option<Tensor<1>>;
-}
-
-/// Builds the terms named in the config.
-pub fn build_terms(specs: &[LossTermSpec]) -> Result<Vec<Box<dyn LossTerm>>, String> {
-    specs.iter().map(build_term).collect()
-}
-
-/// Builds one term from its spec; unknown kinds and bad options are errors.
-pub fn build_term(spec: &LossTermSpec) -> Result<Box<dyn LossTerm>, String> {
-    if !spec.weight.is_finite() {
-        return Err(format!("loss term {:?}: weight must be finite", spec.kind));
+    /// Parameters trained together with the avatar (none by default).
+    fn parameters(&self) -> &[TermParameter] {
+        &[]
     }
-    match spec.kind.as_str() {
-        "alpha_coverage" => Ok(Box::new(AlphaCoverage::from_spec(spec)?)),
-        other => Err(format!("unknown loss term kind {other:?} (known: alpha_coverage)")),
+    /// Mutable access for the optimiser and checkpoint restore.
+    fn parameters_mut(&mut self) -> &mut [TermParameter] {
+        &mut []
+    }
+    /// The unweighted loss of this iteration, or `None` when the term does not apply now. `params` are this
+    /// iteration's autodiff leaves of [`LossTerm::parameters`], in order.
+    fn loss(&mut self, ctx: &StepContext, params: &[Tensor<2>]) -> Option<Tensor<1>>;
+}
+
+/// A parameter a loss term trains: its value and Adam state, and its learning-rate schedule.
+#[derive(Debug, Clone)]
+pub struct TermParameter {
+    /// Value, moments and step count (the group's name is its checkpoint key under the term).
+    pub group: ParamGroup,
+    /// Learning rate per iteration.
+    pub schedule: LrSchedule,
+}
+
+/// A learning-rate schedule over iterations (1-based, as the trainer counts them).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum LrSchedule {
+    /// The same rate throughout.
+    Constant {
+        /// The rate.
+        lr: f64,
+    },
+    /// Cosine annealing from `lr` to `min_lr` over `steps` optimiser steps (PyTorch's `CosineAnnealingLR` with
+    /// `T_max = steps`, `eta_min = min_lr`): iteration k uses min + (lr − min)·(1 + cos(π·(k − 1)/steps))/2,
+    /// held at `min_lr` after `steps`.
+    Cosine {
+        /// Initial rate.
+        lr: f64,
+        /// Final rate.
+        min_lr: f64,
+        /// Annealing length.
+        steps: u64,
+    },
+}
+
+impl LrSchedule {
+    /// The rate of iteration `it`.
+    pub fn at(&self, it: u64) -> f64 {
+        match *self {
+            LrSchedule::Constant { lr } => lr,
+            LrSchedule::Cosine { lr, min_lr, steps } => {
+                let k = it.saturating_sub(1).min(steps.max(1)) as f64;
+                min_lr + (lr - min_lr) * 0.5 * (1.0 + (std::f64::consts::PI * k / steps.max(1) as f64).cos())
+            }
+        }
     }
 }
 
@@ -77,7 +119,8 @@ pub struct AlphaCoverage {
 }
 
 impl AlphaCoverage {
-    fn from_spec(spec: &LossTermSpec) -> Result<Self, String> {
+    /// Builds the term from its spec (`options.threshold`, default 0.02).
+    pub fn from_spec(spec: &LossTermSpec) -> Result<Self, String> {
         let threshold = match spec.options.get("threshold") {
             None => 0.02,
             Some(v) => v.as_float().ok_or("alpha_coverage: options.threshold must be a float")? as f32,
@@ -98,11 +141,33 @@ impl LossTerm for AlphaCoverage {
         self.weight
     }
 
-    fn loss(&mut self, ctx: &StepContext) -> Option<Tensor<1>> {
+    fn loss(&mut self, ctx: &StepContext, _params: &[Tensor<2>]) -> Option<Tensor<1>> {
         let [h, w, _] = ctx.target.dims();
         let bg: Tensor<3> = ctx.background.clone().inner().reshape([1, 1, 3]);
         let diff = (ctx.target.clone().inner() - bg).abs().max_dim(2).reshape([h, w]);
         let mask = diff.greater_elem(self.threshold).float().autodiff();
         Some(burn::tensor::activation::relu(mask - ctx.render.alpha.clone()).mean())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cosine_schedule_matches_pytorch_cosine_annealing() {
+        let s = LrSchedule::Cosine { lr: 0.005, min_lr: 0.0, steps: 100 };
+        assert_eq!(s.at(1), 0.005);
+        assert!((s.at(51) - 0.0025).abs() < 1e-15);
+        assert!(s.at(101).abs() < 1e-15 && s.at(500).abs() < 1e-15);
+        // PyTorch's recursive form: eta_{k} = eta_min + (eta_{k-1} - eta_min)(1 + cos(pi k/T))/(1 + cos(pi (k-1)/T)).
+        let mut eta = 0.005f64;
+        for k in 1..100u64 {
+            let t = 100.0;
+            let pi = std::f64::consts::PI;
+            eta *= (1.0 + (pi * k as f64 / t).cos()) / (1.0 + (pi * (k - 1) as f64 / t).cos());
+            assert!((s.at(k + 1) - eta).abs() < 1e-12, "step {k}");
+        }
+        assert_eq!(LrSchedule::Constant { lr: 0.3 }.at(77), 0.3);
     }
 }

@@ -89,7 +89,7 @@ fn run_render(args: RenderArgs) -> Result<()> {
         }
     }
     if let Some(path) = &args.json {
-        std::fs::write(path, serde_json::to_string_pretty(&results)?)?;
+        crate::files::write_json(path, &results)?;
     }
     Ok(())
 }

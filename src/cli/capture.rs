@@ -4,16 +4,23 @@
 //! frontal rig plus held-out back views (see `data::capture`). With `--mesh`, a textured head scan (OBJ+MTL or
 //! binary glTF, +y up, facing +z) is captured instead, with the head model registered to it.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
 
 use crate::data::appearance::Hairstyle;
 use crate::data::capture::{make_procedural_subject, make_scan_subject, CaptureConfig};
+use crate::error::input_error;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Output dataset folder (created; existing files are overwritten).
+    /// Output dataset folder. It is written complete or not at all (the capture goes to a temporary sibling folder
+    /// that is renamed at the end). An existing capture there is replaced; any other non-empty folder is refused.
     #[arg(long)]
     pub out: PathBuf,
+    /// Replace `--out` even when it is a non-empty folder that is not a capture.
+    #[arg(long)]
+    pub force: bool,
     /// Seed of the subject's appearance, identity and animation.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -52,10 +59,24 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         supersample: args.supersample,
         progress: true,
     };
-    let s = match &args.mesh {
-        Some(mesh) => make_scan_subject(&cfg, mesh, &args.out)?,
-        None => make_procedural_subject(&cfg, &args.out)?,
+    check_out_folder(&args.out, args.force)?;
+    let tmp = temporary_sibling(&args.out)?;
+    let made = match &args.mesh {
+        Some(mesh) => make_scan_subject(&cfg, mesh, &tmp),
+        None => make_procedural_subject(&cfg, &tmp),
     };
+    let mut s = match made {
+        Ok(s) => s,
+        Err(e) => {
+            let _ = std::fs::remove_dir_all(&tmp);
+            // Name the files as the user will know them, not by the temporary folder.
+            let msg = format!("{e:#}").replace(&*tmp.to_string_lossy(), &args.out.to_string_lossy());
+            let io = e.chain().any(|c| c.downcast_ref::<std::io::Error>().is_some());
+            return Err(if io { input_error(&args.out, msg) } else { anyhow::anyhow!(msg) });
+        }
+    };
+    replace_folder(&tmp, &args.out)?;
+    s.out_dir = args.out.clone();
     println!(
         "wrote {}: {}x{} px, {} timesteps, {}, {} triangles; frames train {} / val {} / test {} / back {} in {:.1} s",
         s.out_dir.display(),
@@ -71,4 +92,45 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         s.seconds
     );
     Ok(())
+}
+
+/// Refuses an `--out` that is a file, or a non-empty folder that is not a capture (unless `force`).
+fn check_out_folder(out: &Path, force: bool) -> anyhow::Result<()> {
+    if !out.exists() {
+        return Ok(());
+    }
+    if !out.is_dir() {
+        return Err(input_error(out, "exists and is not a folder"));
+    }
+    let empty = std::fs::read_dir(out).map_err(|e| input_error(out, e.to_string()))?.next().is_none();
+    let capture = out.join("transforms_train.json").is_file();
+    if empty || capture || force {
+        Ok(())
+    } else {
+        Err(input_error(out, "is a non-empty folder that is not a capture; pass --force to replace it"))
+    }
+}
+
+/// `<parent>/.<name>.partial-<pid>`, created empty.
+fn temporary_sibling(out: &Path) -> anyhow::Result<PathBuf> {
+    let parent = match out.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    std::fs::create_dir_all(&parent).map_err(|e| input_error(&parent, format!("cannot create the folder: {e}")))?;
+    let name = out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "capture".into());
+    let tmp = parent.join(format!(".{name}.partial-{}", std::process::id()));
+    if tmp.exists() {
+        std::fs::remove_dir_all(&tmp).with_context(|| format!("removing {}", tmp.display()))?;
+    }
+    std::fs::create_dir(&tmp).map_err(|e| input_error(&parent, format!("cannot write here: {e}")))?;
+    Ok(tmp)
+}
+
+/// Moves the finished capture `tmp` to `out`, replacing what `check_out_folder` allowed to be replaced.
+fn replace_folder(tmp: &Path, out: &Path) -> anyhow::Result<()> {
+    if out.exists() {
+        std::fs::remove_dir_all(out).map_err(|e| input_error(out, format!("cannot replace: {e}")))?;
+    }
+    std::fs::rename(tmp, out).map_err(|e| input_error(out, format!("cannot move the capture here: {e}")))
 }

@@ -6,9 +6,12 @@
 
 use std::path::PathBuf;
 
-use crate::avatar::{fit, FitConfig, FitOptions};
+use crate::avatar::FitConfig;
 use crate::device::{open, Backend};
 use crate::error::input_error;
+use crate::pipeline::run::recorded_backend;
+use crate::pipeline::stage::validate_stages;
+use crate::pipeline::{fit, FitOptions};
 
 /// Arguments of `avatarback fit`.
 #[derive(Debug, clap::Args)]
@@ -19,9 +22,9 @@ pub struct Args {
     /// Config TOML (default: the embedded configs/demo.toml).
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Compute backend.
-    #[arg(long, value_enum, default_value_t = Backend::Cpu)]
-    pub device: Backend,
+    /// Compute backend (default: cpu; when resuming, the backend the run started on, for a bit-exact continuation).
+    #[arg(long, value_enum)]
+    pub device: Option<Backend>,
     /// Folder that receives run folders.
     #[arg(long, default_value = "runs")]
     pub out: PathBuf,
@@ -42,10 +45,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         None => FitConfig::demo(),
         Some(path) => {
             let text = std::fs::read_to_string(path).map_err(|e| input_error(path, format!("cannot read: {e}")))?;
-            FitConfig::from_toml(&text).map_err(|e| input_error(path, e))?
+            let config = FitConfig::from_toml(&text).map_err(|e| input_error(path, e))?;
+            validate_stages(&config).map_err(|e| input_error(path, e.to_string()))?;
+            config
         }
     };
-    let device = open(args.device)?;
+    let recorded = args.resume.as_deref().and_then(recorded_backend);
+    let backend = args.device.or(recorded).unwrap_or(Backend::Cpu);
+    if let (Some(r), Some(_)) = (recorded, &args.resume) {
+        if r != backend {
+            eprintln!(
+                "warning: the run started on {r}; continuing on {backend} is not bit-identical to an uninterrupted run"
+            );
+        }
+    }
+    let device = open(backend)?;
     let opts = FitOptions {
         data: args.data,
         config,
@@ -53,6 +67,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         resume: args.resume,
         head_model: args.head_model,
         device,
+        backend,
         progress: !args.quiet,
         stop_at: None,
     };

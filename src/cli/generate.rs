@@ -165,6 +165,7 @@ fn contact_sheet(views: &[Vec<u8>], size: u32) -> Vec<u8> {
 }
 
 fn save_png(path: &Path, rgb: &[u8], width: u32, height: u32) -> Result<()> {
-    image::save_buffer(path, rgb, width, height, image::ColorType::Rgb8)
-        .map_err(|e| input_error(path, format!("cannot write PNG: {e}")))
+    let img = image::RgbImage::from_raw(width, height, rgb.to_vec())
+        .ok_or_else(|| anyhow::anyhow!("{}: image size does not match its data", path.display()))?;
+    crate::files::write_png(path, &img).map_err(|e| input_error(path, format!("{e:#}")))
 }

@@ -220,17 +220,16 @@ pub fn read_npz_from<R: Read + Seek>(reader: R) -> Result<Npz, String> {
     Ok(out)
 }
 
-/// Writes an `.npz` archive (uncompressed members, like `np.savez`).
+/// Writes an `.npz` archive (uncompressed members, like `np.savez`), built in memory and written atomically.
 pub fn write_npz(path: &Path, arrays: &Npz) -> anyhow::Result<()> {
-    let file = std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
-    let mut zip = zip::ZipWriter::new(std::io::BufWriter::new(file));
+    let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
     let options = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Stored);
     for (key, array) in arrays {
         zip.start_file(format!("{key}.npy"), options).with_context(|| format!("writing {}", path.display()))?;
         zip.write_all(&write_npy(array)).with_context(|| format!("writing {}", path.display()))?;
     }
-    zip.finish().with_context(|| format!("writing {}", path.display()))?;
-    Ok(())
+    let bytes = zip.finish().with_context(|| format!("writing {}", path.display()))?.into_inner();
+    crate::files::write_atomically(path, &bytes)
 }
 
 #[cfg(test)]

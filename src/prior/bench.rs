@@ -22,7 +22,7 @@ use crate::device::{self, Backend};
 #[derive(Debug, clap::Args)]
 pub struct PriorBenchArgs {
     /// Tiny-configuration weights (a reference fixture).
-    #[arg(long, default_value = "../shared/fixtures/panohead/tiny_a.safetensors")]
+    #[arg(long, default_value = "tests/fixtures/panohead/tiny_a.safetensors")]
     pub tiny: PathBuf,
     /// Backends to run.
     #[arg(long, value_enum, value_delimiter = ',', default_value = "cpu")]

@@ -43,6 +43,18 @@ pub fn orbit_pose(azimuth: f32, elevation: f32, pivot: Vec3, radius: f32) -> Mat
     look_at_pose(std::f32::consts::FRAC_PI_2 + azimuth, v_from_elevation(elevation), pivot, radius)
 }
 
+/// cam2world of PanoHead's own view convention: `LookAtPoseSampler.sample(π/2 + yaw, π/2 + pitch_offset, pivot,
+/// radius)`. The vertical angle is `π/2 + pitch_offset`, so a positive offset moves the camera *below* the pivot's
+/// horizon (the sampler's v grows downwards); this is the convention of PanoHead's scripts and of the reference vectors.
+pub fn sampler_pose(yaw: f32, pitch_offset: f32, pivot: Vec3, radius: f32) -> Mat4 {
+    look_at_pose(std::f32::consts::FRAC_PI_2 + yaw, std::f32::consts::FRAC_PI_2 + pitch_offset, pivot, radius)
+}
+
+/// The label of [`sampler_pose`] with PanoHead's intrinsics.
+pub fn sampler_label(yaw: f32, pitch_offset: f32, pivot: Vec3, radius: f32) -> [f32; 25] {
+    label(sampler_pose(yaw, pitch_offset, pivot, radius), panohead_intrinsics())
+}
+
 /// PanoHead's normalised intrinsics, row-major.
 pub fn panohead_intrinsics() -> [f32; 9] {
     [PANOHEAD_FOCAL, 0.0, 0.5, 0.0, PANOHEAD_FOCAL, 0.5, 0.0, 0.0, 1.0]

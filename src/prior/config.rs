@@ -59,6 +59,11 @@ pub struct RenderSettings {
     pub sr_noise_mode: NoiseMode,
     /// Clamp of every super-resolution layer (PanoHead: 256 because its SR runs in fp16 on CUDA).
     pub sr_conv_clamp: Option<f32>,
+    /// Reproduce PanoHead's in-place skip connection: when the raw image reaches the super-resolution network at its
+    /// input resolution (no resize) and the first block does not up-sample, PanoHead's `img.add_(y)` writes block 0's
+    /// ToRGB into the very tensor it returns as `image_raw`, so the returned raw image (and every loss on it) includes
+    /// that contribution. On by default to match PanoHead; off gives the un-aliased raw image.
+    pub sr_inplace_alias: bool,
     pub white_back: bool,
     pub neural_rendering_resolution: usize,
     pub avg_camera_radius: f32,
@@ -80,6 +85,7 @@ impl Default for RenderSettings {
             sr_antialias: true,
             sr_noise_mode: NoiseMode::None,
             sr_conv_clamp: Some(256.0),
+            sr_inplace_alias: true,
             white_back: false,
             neural_rendering_resolution: 64,
             avg_camera_radius: 2.7,
@@ -139,6 +145,9 @@ impl RenderSettings {
         }
         if let Some(v) = flag("white_back") {
             self.white_back = v;
+        }
+        if let Some(v) = flag("sr_inplace_alias") {
+            self.sr_inplace_alias = v;
         }
         if let Some(mode) = m.get("superresolution_noise_mode").and_then(|v| v.as_str()).and_then(NoiseMode::parse) {
             self.sr_noise_mode = mode;

@@ -207,7 +207,14 @@ impl Generator {
             Some(t) => t.forward(features.clone(), last),
             None => features.clone().narrow(1, 0, 3),
         };
-        let image = self.superres.forward(image_raw.clone(), features, ws, self.settings.sr_noise_mode);
+        let sr = self.superres.forward(
+            image_raw.clone(),
+            features,
+            ws,
+            self.settings.sr_noise_mode,
+            self.settings.sr_inplace_alias,
+        );
+        let (image, image_raw) = (sr.image, sr.aliased_raw.unwrap_or(image_raw));
         let image_mask = weights.mul_scalar(1.0 + 2.0 * 0.001).sub_scalar(0.001);
         SynthesisOutput {
             image,

@@ -198,10 +198,15 @@ pub fn conv_same(x: Tensor<4>, weight: Tensor<4>) -> Tensor<4> {
 /// Output channels are therefore convolved in groups whose transposed output stays under [`CONV_CHUNK_BYTES`]; each
 /// output channel depends only on its own filters, so the groups concatenate to the same result.
 pub fn conv_up2(x: Tensor<4>, weight: Tensor<4>, filter: &Tensor<2>) -> Tensor<4> {
+    conv_up2_chunked(x, weight, filter, CONV_CHUNK_BYTES)
+}
+
+/// [`conv_up2`] with transposed outputs of at most `chunk_bytes` per piece (`usize::MAX`: one piece).
+pub fn conv_up2_chunked(x: Tensor<4>, weight: Tensor<4>, filter: &Tensor<2>, chunk_bytes: usize) -> Tensor<4> {
     let [n, _, h, w] = x.dims();
     let [cout, _, k, _] = weight.dims();
     let plane_bytes = n * (2 * h + k - 2) * (2 * w + k - 2) * 4;
-    let most = (CONV_CHUNK_BYTES / plane_bytes.max(1)).clamp(1, cout.max(1));
+    let most = (chunk_bytes / plane_bytes.max(1)).clamp(1, cout.max(1));
     // Equal groups (128 channels at 513² → 43 + 43 + 42 rather than 63 + 63 + 2).
     let group = cout.div_ceil(cout.div_ceil(most).max(1)).max(1);
     let one = |x: Tensor<4>, weight: Tensor<4>| {

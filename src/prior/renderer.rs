@@ -21,6 +21,7 @@ use super::config::{RenderSettings, Sampling};
 use super::decoder::Decoder;
 use super::layers::softplus;
 use super::trigrid::trigrid_sample;
+use crate::tensor_ops::select_rows;
 
 /// The rendered rays of a batch.
 #[derive(Debug, Clone)]
@@ -259,13 +260,11 @@ pub fn render_chunked(
         let (all_depths, order) = merge_sorted(&tc, &tf, n * rc, sc, sf);
         let idx = Tensor::<1, Int>::from_data(TensorData::new(order, [n * rc * st]), &device);
         let feats = Tensor::cat(vec![feat_c.reshape([n * rc, sc, c]), feat_f.reshape([n * rc, sf, c])], 1)
-            .reshape([n * rc * st, c])
-            .select(0, idx.clone())
-            .reshape([n, rc, st, c]);
+            .reshape([n * rc * st, c]);
+        let feats = select_rows(feats, idx.clone()).reshape([n, rc, st, c]);
         let sigmas = Tensor::cat(vec![sig_c.reshape([n * rc, sc, 1]), sig_f.reshape([n * rc, sf, 1])], 1)
-            .reshape([n * rc * st, 1])
-            .select(0, idx)
-            .reshape([n, rc, st, 1]);
+            .reshape([n * rc * st, 1]);
+        let sigmas = select_rows(sigmas, idx).reshape([n, rc, st, 1]);
         let depth_t = host_tensor(&all_depths, [n, rc, st, 1], &device);
         let (f, dep, wt) = march(feats, sigmas, range, depth_t, [n, rc, st], s);
         features.push(f);

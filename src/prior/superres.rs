@@ -17,6 +17,16 @@ use super::synthesis::SynthesisBlock;
 use super::weights::SrBlockArch;
 use anyhow::Result;
 
+/// What the super-resolution network returns.
+pub struct SrOutput {
+    /// The high-resolution image [N, 3, R, R].
+    pub image: Tensor<4>,
+    /// The raw image as PanoHead returns it when its in-place skip connection aliases it (see
+    /// [`super::config::RenderSettings::sr_inplace_alias`]): the raw image plus block 0's ToRGB. `None` when no
+    /// aliasing happens (the input was resized, or block 0 up-samples into a new tensor).
+    pub aliased_raw: Option<Tensor<4>>,
+}
+
 /// The super-resolution network.
 #[derive(Module, Debug)]
 pub struct SuperResolution {
@@ -45,19 +55,32 @@ impl SuperResolution {
         Ok(Self { blocks: out, input_resolution, antialias })
     }
 
-    /// rgb [N, 3, h, w], features [N, C, h, w], ws [N, num_ws, w_dim] → image [N, 3, R, R].
-    pub fn forward(&self, rgb: Tensor<4>, features: Tensor<4>, ws: Tensor<3>, noise: NoiseMode) -> Tensor<4> {
+    /// rgb [N, 3, h, w], features [N, C, h, w], ws [N, num_ws, w_dim] → image [N, 3, R, R], and the aliased raw
+    /// image when `inplace_alias` is set and PanoHead's in-place skip connection would apply.
+    pub fn forward(
+        &self,
+        rgb: Tensor<4>,
+        features: Tensor<4>,
+        ws: Tensor<3>,
+        noise: NoiseMode,
+        inplace_alias: bool,
+    ) -> SrOutput {
         let [n, num_ws, wd] = ws.dims();
         let last = ws.narrow(1, num_ws - 1, 1).reshape([n, wd]);
         let rows = [last.clone(), last.clone(), last];
         let r = self.input_resolution;
+        let unresized = rgb.dims()[3] == r && rgb.dims()[2] == r;
         let mut x = resize_bilinear(features, r, r, self.antialias);
         let mut img = resize_bilinear(rgb, r, r, self.antialias);
-        for block in &self.blocks {
+        let mut aliased_raw = None;
+        for (k, block) in self.blocks.iter().enumerate() {
             let (nx, nimg) = block.forward(Some(x), Some(img), &rows, noise);
             x = nx;
             img = nimg;
+            if k == 0 && inplace_alias && unresized && !block.up {
+                aliased_raw = Some(img.clone());
+            }
         }
-        img
+        SrOutput { image: img, aliased_raw }
     }
 }

@@ -4,17 +4,9 @@
 
 use std::path::Path;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 
-/// Writes an [H,W,3] float image as an 8-bit PNG, clamping to [0,1].
-pub fn write_rgb_png(path: &Path, rgb: &[f32], width: u32, height: u32) -> Result<()> {
-    let bytes: Vec<u8> = rgb.iter().map(|v| (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8).collect();
-    let img = image::RgbImage::from_raw(width, height, bytes).context("image size does not match its data")?;
-    let tmp = tmp_path(path);
-    img.save_with_format(&tmp, image::ImageFormat::Png).with_context(|| format!("cannot write {}", path.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("cannot write {}", path.display()))?;
-    Ok(())
-}
+pub use crate::files::write_float_png as write_rgb_png;
 
 /// Writes named float32 tensors to a safetensors file.
 pub fn write_raw_safetensors(path: &Path, tensors: &[(&str, &[f32], Vec<usize>)]) -> Result<()> {
@@ -31,14 +23,5 @@ pub fn write_raw_safetensors(path: &Path, tensors: &[(&str, &[f32], Vec<usize>)]
         })
         .collect::<Result<_>>()?;
     let bytes = safetensors::serialize(views, None)?;
-    let tmp = tmp_path(path);
-    std::fs::write(&tmp, bytes)?;
-    std::fs::rename(&tmp, path)?;
-    Ok(())
-}
-
-fn tmp_path(path: &Path) -> std::path::PathBuf {
-    let mut name = path.file_name().map(|n| n.to_os_string()).unwrap_or_default();
-    name.push(".tmp");
-    path.with_file_name(name)
+    crate::files::write_atomically(path, &bytes)
 }

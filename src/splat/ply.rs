@@ -6,10 +6,10 @@
 //! degree follows from the number of `f_rest_*` properties. Values are checked to be finite, and every defect of a
 //! file (missing property, truncated body, bad header) is reported with the file name.
 
-use std::io::{BufRead, BufReader, Read, Write};
+use std::io::{BufRead, BufReader, Read};
 use std::path::Path;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use burn::prelude::*;
 
 use super::Gaussians;
@@ -157,15 +157,9 @@ pub fn write_ply(path: &Path, cloud: &GaussianCloud) -> Result<()> {
             body.extend_from_slice(&v.to_le_bytes());
         }
     }
-    let tmp = path.with_extension("ply.tmp");
-    {
-        let mut f = std::fs::File::create(&tmp).with_context(|| format!("cannot create {}", tmp.display()))?;
-        f.write_all(header.as_bytes())?;
-        f.write_all(&body)?;
-        f.sync_all()?;
-    }
-    std::fs::rename(&tmp, path).with_context(|| format!("cannot write {}", path.display()))?;
-    Ok(())
+    let mut bytes = header.into_bytes();
+    bytes.extend_from_slice(&body);
+    crate::files::write_atomically(path, &bytes)
 }
 
 /// Storage format of the body.

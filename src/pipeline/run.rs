@@ -13,17 +13,16 @@ use std::time::Instant;
 use anyhow::Context;
 use burn::prelude::*;
 
-use super::config::FitConfig;
-use super::evaluate::{evaluate_views, turntable, SplitScores};
-use super::export::{write_avatar, write_json, write_png, write_point_cloud};
-use super::model::Avatar;
-use super::plot::{contact_sheet, training_curve};
-use super::stages::{build_stage, validate_stages, StageContext, StageOutcome};
-use super::subject::{load_back_views, load_subject, Subject};
-use super::train::background_color;
+use super::outputs::{export_outputs, Metrics};
+use super::resources::Resources;
+use super::stage::{build_stage, validate_stages, StageContext, StageOutcome};
+use crate::avatar::config::FitConfig;
+use crate::avatar::evaluate::SplitScores;
+use crate::avatar::subject::{load_subject, Subject};
+use crate::device::Backend;
 use crate::error::input_error;
+use crate::files::write_json;
 use crate::head::HeadModel;
-use crate::splat::RenderOptions;
 
 /// How to run `fit`.
 #[derive(Debug, Clone)]
@@ -40,6 +39,8 @@ pub struct FitOptions {
     pub head_model: Option<PathBuf>,
     /// The compute device.
     pub device: Device,
+    /// Which backend `device` is (recorded in `run.json`, so a resume picks the same one by default).
+    pub backend: Backend,
     /// Show progress bars.
     pub progress: bool,
     /// Testing hook: stop after the checkpoint of this iteration, as if the process had been killed.
@@ -53,27 +54,15 @@ struct RunRecord {
     data: Option<PathBuf>,
     /// The head model file, if not the procedural head.
     head_model: Option<PathBuf>,
+    /// The backend the run started on (absent in runs made before it was recorded).
+    #[serde(default)]
+    device: Option<Backend>,
 }
 
-/// Scores written to `metrics.json`.
-#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
-pub struct Metrics {
-    /// PSNR convention (GA parity: mean of per-channel PSNRs, images clamped to [0,1]).
-    pub psnr_mode: String,
-    /// SSIM variant.
-    pub ssim_variant: String,
-    /// Novel-view validation (camera 8, training timesteps).
-    pub val: Option<SplitScores>,
-    /// Self-reenactment (held-out timesteps).
-    pub test: Option<SplitScores>,
-    /// Back views from `transforms_back.json` (never used in training), reported separately.
-    pub back: Option<SplitScores>,
-    /// Final number of Gaussians.
-    pub gaussians: usize,
-    /// Faces with at least one Gaussian.
-    pub faces_covered: usize,
-    /// Faces of the head model.
-    pub faces: usize,
+/// The backend recorded in `<run>/run.json`, if the folder is a run that recorded one.
+pub fn recorded_backend(run_dir: &Path) -> Option<Backend> {
+    let text = std::fs::read_to_string(run_dir.join("run.json")).ok()?;
+    serde_json::from_str::<RunRecord>(&text).ok()?.device
 }
 
 /// What a finished (or interrupted) run reports.
@@ -117,31 +106,34 @@ impl FitSummary {
 /// Runs (or resumes) a fit.
 pub fn fit(opts: &FitOptions) -> anyhow::Result<FitSummary> {
     let start = Instant::now();
+    validate_stages(&opts.config).map_err(|e| input_error("config", e.to_string()))?;
     let (run_dir, config, record) = prepare_run(opts)?;
-    validate_stages(&config).map_err(|e| input_error("config", e))?;
-    let data_dir = match &record.data {
-        Some(d) => d.clone(),
-        None => ensure_capture(&run_dir, &config)?,
+    validate_stages(&config).map_err(|e| input_error(run_dir.join("config.toml"), e.to_string()))?;
+    let setup = load_inputs(&run_dir, &config, &record, &opts.device);
+    let (data_dir, subject) = match setup {
+        Ok(inputs) => inputs,
+        Err(e) => {
+            // A new run whose inputs are bad leaves nothing behind; a resumed one keeps its folder.
+            if opts.resume.is_none() {
+                let _ = std::fs::remove_dir_all(&run_dir);
+            }
+            return Err(e);
+        }
     };
-    let head = match &record.head_model {
-        Some(p) => HeadModel::load_flame(p, &opts.device)?,
-        None => HeadModel::procedural(&opts.device),
-    };
-    let white = config.train.white_background;
-    let subject = load_subject(&data_dir, head, white)?;
     let mut ctx = StageContext {
         run_dir: &run_dir,
         config: &config,
         subject: &subject,
-        avatar: None,
-        history: None,
+        resources: Resources::default(),
         progress: opts.progress,
         stop_at: opts.stop_at,
         warnings: Vec::new(),
     };
     for name in &config.stages {
-        let mut stage = build_stage(name).map_err(|e| input_error("config", e))?;
-        if stage.run(&mut ctx)? == StageOutcome::Interrupted {
+        let mut stage = build_stage(name).map_err(|e| input_error(run_dir.join("config.toml"), e.to_string()))?;
+        let outcome = stage.run(&mut ctx)?;
+        crate::failpoint::reached_with(|| format!("stage-done:{name}"));
+        if outcome == StageOutcome::Interrupted {
             let warnings = std::mem::take(&mut ctx.warnings);
             return Ok(FitSummary {
                 run_dir: run_dir.clone(),
@@ -152,8 +144,8 @@ pub fn fit(opts: &FitOptions) -> anyhow::Result<FitSummary> {
             });
         }
     }
-    let avatar = ctx.avatar.take().context("the stages produced no avatar")?;
-    let (history, warnings) = (ctx.history.take(), std::mem::take(&mut ctx.warnings));
+    let avatar = ctx.resources.avatar.take().context("the stages produced no avatar")?;
+    let (history, warnings) = (ctx.resources.history.take(), std::mem::take(&mut ctx.warnings));
     let metrics = export_outputs(&run_dir, &config, &subject, &avatar, &data_dir, history.as_ref())?;
     Ok(FitSummary {
         run_dir,
@@ -162,6 +154,25 @@ pub fn fit(opts: &FitOptions) -> anyhow::Result<FitSummary> {
         seconds: start.elapsed().as_secs_f64(),
         warnings,
     })
+}
+
+/// The dataset folder (the procedural capture is made first when the run has none) and the subject read from it.
+fn load_inputs(
+    run_dir: &Path,
+    config: &FitConfig,
+    record: &RunRecord,
+    device: &Device,
+) -> anyhow::Result<(PathBuf, Subject)> {
+    let data_dir = match &record.data {
+        Some(d) => d.clone(),
+        None => ensure_capture(run_dir, config)?,
+    };
+    let head = match &record.head_model {
+        Some(p) => HeadModel::load_flame(p, device)?,
+        None => HeadModel::procedural(device),
+    };
+    let subject = load_subject(&data_dir, head, config.train.white_background)?;
+    Ok((data_dir, subject))
 }
 
 /// The run folder, its config and its record: new (first free `<out>/<name>[-k]`) or resumed.
@@ -174,6 +185,7 @@ fn prepare_run(opts: &FitOptions) -> anyhow::Result<(PathBuf, FitConfig, RunReco
         let rec_path = dir.join("run.json");
         let rec_text = std::fs::read_to_string(&rec_path).map_err(|e| input_error(&rec_path, e.to_string()))?;
         let record: RunRecord = serde_json::from_str(&rec_text).map_err(|e| input_error(&rec_path, e.to_string()))?;
+        crate::files::remove_stale_temporaries(dir);
         return Ok((dir.clone(), config, record));
     }
     opts.config.validate().map_err(|e| input_error("config", e))?;
@@ -184,10 +196,10 @@ fn prepare_run(opts: &FitOptions) -> anyhow::Result<(PathBuf, FitConfig, RunReco
     }
     let run_dir = free_run_dir(&opts.out, &opts.config.name);
     std::fs::create_dir_all(&run_dir).with_context(|| format!("creating {}", run_dir.display()))?;
-    let record = RunRecord { data: opts.data.clone(), head_model: opts.head_model.clone() };
+    let record = RunRecord { data: opts.data.clone(), head_model: opts.head_model.clone(), device: Some(opts.backend) };
     let mut config = opts.config.clone();
     config.name = run_dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or(config.name);
-    super::checkpoint::write_atomically(&run_dir.join("config.toml"), config.to_toml().as_bytes())?;
+    crate::files::write_atomically(&run_dir.join("config.toml"), config.to_toml().as_bytes())?;
     write_json(&run_dir.join("run.json"), &record)?;
     Ok((run_dir, config, record))
 }
@@ -214,57 +226,4 @@ fn ensure_capture(run_dir: &Path, config: &FitConfig) -> anyhow::Result<PathBuf>
     crate::data::capture::make_procedural_subject(&config.capture, &tmp)?;
     std::fs::rename(&tmp, &data).with_context(|| format!("moving the capture to {}", data.display()))?;
     Ok(data)
-}
-
-/// Metrics, PLY, avatar, turntable and curve of the final avatar.
-fn export_outputs(
-    run_dir: &Path,
-    config: &FitConfig,
-    subject: &Subject,
-    avatar: &Avatar,
-    data_dir: &Path,
-    history: Option<&(Vec<super::train::CurvePoint>, Vec<super::train::EvalPoint>, u64)>,
-) -> anyhow::Result<Metrics> {
-    let device = avatar.head.device().clone();
-    let white = config.train.white_background;
-    let background = Tensor::<1>::from_floats(background_color(white), &device);
-    let opts = RenderOptions {
-        near: config.render.near,
-        far: config.render.far,
-        sh_degree: config.train.sh_degree.min(final_sh_degree(config)),
-        ..RenderOptions::default()
-    };
-    // Back views are read only now, after all training.
-    let back = load_back_views(data_dir, &device, white)?;
-    let metrics = Metrics {
-        psnr_mode: "mean_of_channels".into(),
-        ssim_variant: "3dgs (11x11 gaussian, sigma 1.5, zero padding)".into(),
-        val: evaluate_views(avatar, &subject.val, &background, &opts),
-        test: evaluate_views(avatar, &subject.test, &background, &opts),
-        back: evaluate_views(avatar, &back, &background, &opts),
-        gaussians: avatar.len(),
-        faces_covered: super::export::faces_covered(avatar),
-        faces: avatar.head.num_faces(),
-    };
-    write_json(&run_dir.join("metrics.json"), &metrics)?;
-    let timestep = subject.train.first().map_or(0, |v| v.timestep);
-    write_point_cloud(&run_dir.join("point_cloud.ply"), avatar, timestep)?;
-    write_avatar(&run_dir.join("avatar.safetensors"), avatar)?;
-    let frames = turntable(avatar, timestep, &config.eval, &background, &opts);
-    let tt_dir = run_dir.join("turntable");
-    std::fs::create_dir_all(&tt_dir)?;
-    for (az, img) in &frames {
-        write_png(&tt_dir.join(format!("az_{:03}.png", az.round() as u32)), img)?;
-    }
-    let images: Vec<image::RgbImage> = frames.into_iter().map(|(_, i)| i).collect();
-    write_png(&run_dir.join("turntable.png"), &contact_sheet(&images, 6))?;
-    if let Some((curve, evals, iterations)) = history {
-        write_png(&run_dir.join("training_curve.png"), &training_curve(curve, evals, *iterations))?;
-    }
-    Ok(metrics)
-}
-
-/// The SH degree active at the end of training.
-fn final_sh_degree(config: &FitConfig) -> u32 {
-    super::schedule::sh_degree_at(config.train.iterations, config.train.sh_increase_interval, config.train.sh_degree)
 }

@@ -1,0 +1,98 @@
+//! The stage contract of `avatarback fit`: what a stage receives, how it reports, where its files go, and the
+//! registry that turns the names of `stages = [...]` into stages.
+//!
+//! A stage gets the run folder, the config, the subject and the [`Resources`] the earlier stages built, writes its
+//! own outputs and checkpoints under `<run>/<stage>/`, and marks itself complete with `<run>/<stage>/done.json`.
+//! A resumed run runs every stage again: a completed one only reloads its artifacts from disk (so a later stage
+//! sees exactly what an uninterrupted run would have handed it), the interrupted one continues from its newest
+//! intact checkpoint. New stages register in [`build_stage`].
+
+use std::path::{Path, PathBuf};
+
+use super::resources::Resources;
+use crate::avatar::config::FitConfig;
+use crate::avatar::subject::Subject;
+
+/// What a stage works with.
+pub struct StageContext<'a> {
+    /// The run folder (`runs/<name>`).
+    pub run_dir: &'a Path,
+    /// The run's configuration.
+    pub config: &'a FitConfig,
+    /// The subject being fitted.
+    pub subject: &'a Subject,
+    /// What earlier stages built (the avatar, its training history, later: generator, pseudo views, alignment).
+    pub resources: Resources,
+    /// Show a progress bar.
+    pub progress: bool,
+    /// Testing hook: stop (as if killed) right after the checkpoint of this iteration.
+    pub stop_at: Option<u64>,
+    /// Warnings collected for the summary (skipped checkpoints, …).
+    pub warnings: Vec<String>,
+}
+
+impl StageContext<'_> {
+    /// Records a warning for the summary and prints it.
+    pub fn warn(&mut self, msg: String) {
+        eprintln!("warning: {msg}");
+        self.warnings.push(msg);
+    }
+}
+
+/// How a stage ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StageOutcome {
+    /// Finished; `done.json` written.
+    Completed,
+    /// Stopped early by `stop_at`; resumable.
+    Interrupted,
+}
+
+/// One stage of the fit pipeline.
+pub trait Stage {
+    /// The name used in `stages = [...]` and as the stage folder.
+    fn name(&self) -> &'static str;
+    /// Runs the stage, or reloads its artifacts when it is already complete.
+    fn run(&mut self, ctx: &mut StageContext) -> anyhow::Result<StageOutcome>;
+}
+
+/// A config that names a stage this build does not have.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("unknown stage {name:?} (known: {known})")]
+pub struct UnknownStage {
+    /// The name in the config.
+    pub name: String,
+    /// The registered names, comma-separated.
+    pub known: String,
+}
+
+/// Stage names this build knows.
+pub const KNOWN_STAGES: [&str; 1] = [super::reconstruct::NAME];
+
+/// The stage registered under `name`.
+pub fn build_stage(name: &str) -> Result<Box<dyn Stage>, UnknownStage> {
+    match name {
+        super::reconstruct::NAME => Ok(Box::new(super::reconstruct::Reconstruct)),
+        other => Err(UnknownStage { name: other.to_string(), known: KNOWN_STAGES.join(", ") }),
+    }
+}
+
+/// Checks every stage name of a config before anything runs.
+pub fn validate_stages(cfg: &FitConfig) -> Result<(), UnknownStage> {
+    cfg.stages.iter().try_for_each(|s| build_stage(s).map(|_| ()))
+}
+
+/// `<run>/<stage>`.
+pub fn stage_dir(run_dir: &Path, stage: &str) -> PathBuf {
+    run_dir.join(stage)
+}
+
+/// Whether `<run>/<stage>/done.json` exists.
+pub fn is_done(run_dir: &Path, stage: &str) -> bool {
+    stage_dir(run_dir, stage).join("done.json").is_file()
+}
+
+/// Writes `<run>/<stage>/done.json` with a summary value.
+pub fn mark_done(run_dir: &Path, stage: &str, summary: &serde_json::Value) -> anyhow::Result<()> {
+    crate::files::write_json(&stage_dir(run_dir, stage).join("done.json"), summary)
+}

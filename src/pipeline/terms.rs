@@ -1,0 +1,110 @@
+//! The registry of extra loss terms: builds the `[[extra_losses]]` of a config into [`LossTerm`]s, handing each
+//! kind the resources earlier stages produced (pseudo views, an alignment), not only its TOML options.
+//!
+//! Kinds: `alpha_coverage` (the avatar's mask term) and `pseudo_views` (L1 against the pseudo views of an earlier
+//! stage, one view per iteration in a fixed cycle). New kinds register in [`build_term`].
+
+use burn::prelude::*;
+
+use super::artifacts::PseudoViews;
+use super::resources::Resources;
+use crate::avatar::config::LossTermSpec;
+use crate::avatar::terms::{AlphaCoverage, LossTerm, StepContext};
+use crate::avatar::train::{background_color, View};
+use crate::metrics::l1_loss;
+
+/// Kinds this build knows.
+pub const KNOWN_TERMS: [&str; 2] = ["alpha_coverage", "pseudo_views"];
+
+/// Why a loss term cannot be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TermError {
+    /// No such kind.
+    #[error("unknown loss term kind {kind:?} (known: {known})")]
+    UnknownKind {
+        /// The kind in the config.
+        kind: String,
+        /// The registered kinds.
+        known: String,
+    },
+    /// The weight is NaN or infinite.
+    #[error("loss term {0:?}: weight must be finite")]
+    NonFiniteWeight(String),
+    /// An option is unknown or has the wrong type.
+    #[error("{0}")]
+    BadOption(String),
+    /// The term needs something an earlier stage makes.
+    #[error("loss term {kind:?} needs {what}, which no earlier stage of this run produced")]
+    MissingResource {
+        /// The kind.
+        kind: String,
+        /// What is missing.
+        what: &'static str,
+    },
+}
+
+/// Builds the terms named in the config.
+pub fn build_terms(specs: &[LossTermSpec], resources: &Resources) -> Result<Vec<Box<dyn LossTerm>>, TermError> {
+    specs.iter().map(|s| build_term(s, resources)).collect()
+}
+
+/// Builds one term from its spec; unknown kinds, bad options and missing resources are errors.
+pub fn build_term(spec: &LossTermSpec, resources: &Resources) -> Result<Box<dyn LossTerm>, TermError> {
+    if !spec.weight.is_finite() {
+        return Err(TermError::NonFiniteWeight(spec.kind.clone()));
+    }
+    match spec.kind.as_str() {
+        "alpha_coverage" => Ok(Box::new(AlphaCoverage::from_spec(spec).map_err(TermError::BadOption)?)),
+        "pseudo_views" => {
+            let views = resources
+                .pseudo_views
+                .as_ref()
+                .ok_or(TermError::MissingResource { kind: spec.kind.clone(), what: "pseudo views" })?;
+            Ok(Box::new(PseudoViewLoss::new(spec, views, resources)?))
+        }
+        other => Err(TermError::UnknownKind { kind: other.to_string(), known: KNOWN_TERMS.join(", ") }),
+    }
+}
+
+/// L1 between the avatar rendered at a pseudo view's camera (and timestep) and the pseudo image; iteration k uses
+/// view (k − 1) mod n, so the term is deterministic and resumes exactly.
+pub struct PseudoViewLoss {
+    weight: f64,
+    views: Vec<View>,
+}
+
+impl PseudoViewLoss {
+    fn new(spec: &LossTermSpec, pseudo: &PseudoViews, resources: &Resources) -> Result<Self, TermError> {
+        if let Some(k) = spec.options.keys().find(|k| k.as_str() != "white_background") {
+            return Err(TermError::BadOption(format!("pseudo_views: unknown option {k:?}")));
+        }
+        let white = match spec.options.get("white_background") {
+            None => true,
+            Some(v) => v.as_bool().ok_or(TermError::BadOption("pseudo_views: white_background is a bool".into()))?,
+        };
+        let device = match &resources.avatar {
+            Some(a) => a.head.device().clone(),
+            None => Device::flex(),
+        };
+        if pseudo.views.is_empty() {
+            return Err(TermError::MissingResource { kind: spec.kind.clone(), what: "at least one pseudo view" });
+        }
+        Ok(Self { weight: spec.weight, views: pseudo.to_views(&device, background_color(white)) })
+    }
+}
+
+impl LossTerm for PseudoViewLoss {
+    fn name(&self) -> &str {
+        "pseudo_views"
+    }
+
+    fn weight(&self) -> f64 {
+        self.weight
+    }
+
+    fn loss(&mut self, ctx: &StepContext, _params: &[Tensor<2>]) -> Option<Tensor<1>> {
+        let view = &self.views[((ctx.step - 1) % self.views.len() as u64) as usize];
+        let out = ctx.render_view(view.timestep, &view.camera);
+        Some(l1_loss(out.rgb, view.image.clone().autodiff()))
+    }
+}
