@@ -54,7 +54,7 @@ pub fn open_wgpu() -> anyhow::Result<Device> {
     let device = Device::wgpu(DeviceKind::DefaultDevice);
     let t = Tensor::<1>::from_floats([1.0, 2.0], &device);
     match t.sum().into_scalar::<f32>() {
-        v if v == 3.0 => Ok(device),
+        3.0 => Ok(device),
         v => anyhow::bail!("the wgpu device computed 1 + 2 = {v}; the adapter is broken"),
     }
 }

@@ -10,6 +10,12 @@ use avatarback::head::{procedural, vertices_to_host, HeadModel, HeadParams, Mode
 use burn::prelude::*;
 use glam::{Mat3, Vec3};
 
+/// Both CPU backends: flex and burn-ndarray (deprecated upstream, still selectable).
+#[allow(deprecated)]
+fn cpu_devices() -> [Device; 2] {
+    [Device::flex(), Device::ndarray()]
+}
+
 fn tensor2(rows: usize, cols: usize, data: Vec<f32>, device: &Device) -> Tensor<2> {
     Tensor::from_data(TensorData::new(data, [rows, cols]), device)
 }
@@ -147,17 +153,22 @@ fn hand_lbs(
 
 #[test]
 fn identity_pose_returns_the_shaped_template() {
-    let device = Device::flex();
-    let model = HeadModel::procedural(&device);
+    for device in cpu_devices() {
+        identity_pose_returns_the_shaped_template_on(&device);
+    }
+}
+
+fn identity_pose_returns_the_shaped_template_on(device: &Device) {
+    let model = HeadModel::procedural(device);
     let a = model.arrays();
     let v = model.num_vertices();
     let mut params = model.zero_params(1);
     let beta: Vec<f32> = (0..model.n_shape()).map(|k| 0.4 - 0.1 * k as f32).collect();
     let psi: Vec<f32> = (0..model.n_expr()).map(|k| 0.2 + 0.05 * k as f32).collect();
     let offset: Vec<f32> = (0..v * 3).map(|i| 1e-4 * ((i % 7) as f32 - 3.0)).collect();
-    params.shape = tensor2(1, beta.len(), beta.clone(), &device);
-    params.expr = tensor2(1, psi.len(), psi.clone(), &device);
-    params.static_offset = Tensor::from_data(TensorData::new(offset.clone(), [1, v, 3]), &device);
+    params.shape = tensor2(1, beta.len(), beta.clone(), device);
+    params.expr = tensor2(1, psi.len(), psi.clone(), device);
+    params.static_offset = Tensor::from_data(TensorData::new(offset.clone(), [1, v, 3]), device);
     let got = host(model.forward(&params));
     let zero = [[0.0; 3]; 5];
     let want = hand_lbs(a, &beta, &psi, zero, &offset, [0.0; 3]);
@@ -172,11 +183,16 @@ fn identity_pose_returns_the_shaped_template() {
 
 #[test]
 fn a_jaw_rotation_moves_only_jaw_weighted_vertices() {
-    let device = Device::flex();
-    let model = HeadModel::procedural(&device);
+    for device in cpu_devices() {
+        a_jaw_rotation_moves_only_jaw_weighted_vertices_on(&device);
+    }
+}
+
+fn a_jaw_rotation_moves_only_jaw_weighted_vertices_on(device: &Device) {
+    let model = HeadModel::procedural(device);
     let a = model.arrays();
     let mut params = model.zero_params(1);
-    params.jaw_pose = tensor2(1, 3, vec![0.3, 0.0, 0.0], &device);
+    params.jaw_pose = tensor2(1, 3, vec![0.3, 0.0, 0.0], device);
     let posed = host(model.forward(&params));
     let (mut moved_jaw, mut still) = (0, 0);
     for (i, p) in posed.iter().enumerate() {
@@ -191,17 +207,33 @@ fn a_jaw_rotation_moves_only_jaw_weighted_vertices() {
         }
     }
     assert!(moved_jaw > 100 && still > 1000, "{moved_jaw} jaw vertices, {still} fixed");
-    // Opening the jaw lowers the lower lip: the mouth band opens.
+    // A positive jaw pitch opens the mouth: the jaw-weighted vertices move down, on average by about
+    // (their distance to the jaw joint) · sin(0.3), and the mouth band's vertices separate vertically.
+    let drop: f32 =
+        (0..posed.len()).filter(|&i| a.weights[i * 5 + 2] > 0.9).map(|i| posed[i][1] - a.v_template[i][1]).sum::<f32>()
+            / moved_jaw as f32;
+    assert!(drop < -5e-3, "the jaw did not open downwards: mean Δy {drop}");
     let band = model.arrays().faces_in(Region::MouthInterior);
     assert!(!band.is_empty());
+    let height = |v: &[[f32; 3]]| {
+        let ys = band.iter().flat_map(|&f| a.faces[f]).map(|i| v[i as usize][1]);
+        let (lo, hi) = ys.fold((f32::MAX, f32::MIN), |(lo, hi), y| (lo.min(y), hi.max(y)));
+        hi - lo
+    };
+    assert!(height(&posed) > height(&a.v_template) + 2e-3, "the mouth band did not open");
 }
 
 #[test]
 fn lbs_of_a_small_hand_built_model_equals_a_hand_computation() {
-    let device = Device::flex();
+    for device in cpu_devices() {
+        lbs_of_a_small_hand_built_model_equals_a_hand_computation_on(&device);
+    }
+}
+
+fn lbs_of_a_small_hand_built_model_equals_a_hand_computation_on(device: &Device) {
     let a = tiny_model();
-    let model = HeadModel::from_arrays(a.clone(), &device).unwrap();
-    let got = host(model.forward(&tiny_params(&device)));
+    let model = HeadModel::from_arrays(a.clone(), device).unwrap();
+    let got = host(model.forward(&tiny_params(device)));
     let offset: Vec<f32> = (0..18).map(|i| 0.001 * i as f32).collect();
     let pose = [[0.1, -0.2, 0.05], [0.2, 0.1, -0.1], [0.3, 0.02, 0.0], [0.05, 0.1, 0.0], [-0.05, 0.1, 0.02]];
     let want = hand_lbs(&a, &[0.5, -1.0], &[0.3, 0.7, -0.4], pose, &offset, [0.01, -0.02, 0.03]);
@@ -209,7 +241,7 @@ fn lbs_of_a_small_hand_built_model_equals_a_hand_computation() {
         assert!((Vec3::from(*g) - *w).length() < 1e-6, "{g:?} vs {w}");
     }
     // Batched evaluation agrees with single evaluation.
-    let p = tiny_params(&device);
+    let p = tiny_params(device);
     let batch =
         HeadParams { rotation: Tensor::cat(vec![p.rotation.clone(), p.rotation.clone() * 0.0], 0), ..p.clone() };
     let out = model.forward(&batch);
@@ -220,14 +252,19 @@ fn lbs_of_a_small_hand_built_model_equals_a_hand_computation() {
 
 #[test]
 fn gradients_match_finite_differences_for_every_parameter() {
-    let device = Device::flex();
+    for device in cpu_devices() {
+        gradients_match_finite_differences_for_every_parameter_on(&device);
+    }
+}
+
+fn gradients_match_finite_differences_for_every_parameter_on(device: &Device) {
     let a = tiny_model();
-    let model = HeadModel::from_arrays(a, &device).unwrap();
+    let model = HeadModel::from_arrays(a, device).unwrap();
     let weights: Vec<f32> = (0..18).map(|i| ((i * 37 % 11) as f32 - 5.0) / 5.0).collect();
-    let r = Tensor::<3>::from_data(TensorData::new(weights, [1, 6, 3]), &device);
+    let r = Tensor::<3>::from_data(TensorData::new(weights, [1, 6, 3]), device);
     let loss = |p: &HeadParams| (model.forward(p) * r.clone()).sum();
 
-    let base = tiny_params(&device);
+    let base = tiny_params(device);
     let leaf = base.clone().require_grad();
     let grads = loss(&leaf).backward();
     let fields: [(&str, Tensor<2>, fn(&mut HeadParams, Tensor<2>)); 7] = [
@@ -250,7 +287,7 @@ fn gradients_match_finite_differences_for_every_parameter() {
                 let mut v = value.clone();
                 v[k] += delta;
                 let mut p = base.clone();
-                set(&mut p, tensor2(1, v.len(), v, &device));
+                set(&mut p, tensor2(1, v.len(), v, device));
                 eval(&p)
             };
             let fd = (bump(eps) - bump(-eps)) / (2.0 * eps as f64);

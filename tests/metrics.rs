@@ -30,7 +30,14 @@ fn reference_pair_matches_the_published_values() {
 
 #[test]
 fn tensor_ssim_reproduces_the_reference_value() {
-    let device = Device::flex();
+    #[allow(deprecated)]
+    for device in [Device::flex(), Device::ndarray()] {
+        tensor_ssim_on(&device);
+    }
+}
+
+fn tensor_ssim_on(device: &Device) {
+    let device = device.clone();
     let (r, h, w) = load("ex_ref.png");
     let (p, _, _) = load("ex_p0.png");
     let a = Tensor::<3>::from_data(TensorData::new(r, [h, w, 3]), &device);

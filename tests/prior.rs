@@ -24,9 +24,11 @@ use glam::Vec3;
 const OUT_TOL: f32 = 1e-5;
 /// Gradient tolerance: max |got − want| ≤ GRAD_TOL × max |want| (tiny_a reaches ≤ 1.6e−6 on flex).
 const GRAD_TOL: f32 = 1e-5;
-/// Gradient tolerance on wgpu (lavapipe): measured ratios are ≤ 3e-6 on tiny_c but up to 3.9e-5 (d/dws) and 3.0e-4
-/// (one backbone weight) on tiny_a and 1.2e-4 on tiny_d, against ≤ 1.6e-6 on flex. The forward agrees to 2e-6, so
-/// the gap is in the backward (not the select limit, which `select_rows` removes); not yet explained.
+/// Gradient tolerance on ndarray and wgpu. Measured: ndarray ≤ 4.2e-6 on tiny_c and tiny_d, wgpu (lavapipe) ≤ 3e-6
+/// on tiny_c and 1.2e-4 on tiny_d; on tiny_a both give the same deviation at the same elements (3.9e-5 on d/dws,
+/// 3.0e-4 on one backbone weight), where flex matches PanoHead to 1.6e-6. tiny_a's views are axis-aligned (yaw 0, 90,
+/// 180, no pitch), so an op whose backward breaks ties differently from flex and PyTorch is the likely cause; the
+/// forward agrees to 2e-6 everywhere. Not yet pinned down.
 const GRAD_TOL_WGPU: f32 = 1e-3;
 
 const FIXTURE_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/panohead");
@@ -172,6 +174,17 @@ fn psi(f: &Fixture) -> f32 {
 fn fixture_forward_matches_panohead_cpu() {
     for f in fixtures() {
         forward_matches(&f, &Device::flex());
+    }
+}
+
+/// The same vectors on burn-ndarray (deprecated upstream, still selectable).
+#[test]
+fn fixture_forward_and_gradients_match_on_ndarray() {
+    #[allow(deprecated)]
+    let device = Device::ndarray();
+    for f in fixtures() {
+        forward_matches(&f, &device);
+        gradients_match(&f, &device.clone().autodiff(), GRAD_TOL_WGPU);
     }
 }
 
@@ -577,21 +590,43 @@ fn trigrid_backward_matches_finite_differences() {
     }
 }
 
+/// The op's autodiff backward against central differences of the op's own forward (no backward code involved):
+/// exact for the planes (the sample is linear in them) and for coordinates away from grid lines.
 #[test]
-fn trigrid_op_autodiff_matches_the_host_backward() {
+fn trigrid_op_autodiff_matches_finite_differences_of_its_forward() {
     let device = Device::flex().autodiff();
     let dims = GridDims { n: 1, c: 2, d: 3, h: 4, w: 4, m: 5 };
     let pv = random_vec(3 * dims.c * dims.d * dims.h * dims.w, 4);
-    let cv = random_vec(dims.m * 3, 5);
-    let planes = Tensor::<5>::from_data(TensorData::new(pv.clone(), [3, dims.c, dims.d, dims.h, dims.w]), &device)
-        .require_grad();
+    let cv: Vec<f32> = random_vec(dims.m * 3, 5).iter().map(|v| v * 0.8).collect();
+    let wv = random_vec(dims.m * dims.c, 9);
+    let pshape = [3, dims.c, dims.d, dims.h, dims.w];
+    let loss_of = |p: &[f32], c: &[f32]| -> f64 {
+        let d = Device::flex();
+        let out = trigrid_sample(
+            Tensor::<5>::from_data(TensorData::new(p.to_vec(), pshape), &d),
+            Tensor::<3>::from_data(TensorData::new(c.to_vec(), [1, dims.m, 3]), &d),
+        );
+        host(out).iter().zip(&wv).map(|(a, b)| *a as f64 * *b as f64).sum()
+    };
+    let planes = Tensor::<5>::from_data(TensorData::new(pv.clone(), pshape), &device).require_grad();
     let coords = Tensor::<3>::from_data(TensorData::new(cv.clone(), [1, dims.m, 3]), &device).require_grad();
-    let out = trigrid_sample(planes.clone(), coords.clone());
-    let grads = out.clone().sum().backward();
-    let (gp, gc) = backward_host(&pv, &cv, &vec![1.0; dims.m * dims.c], dims);
-    assert_close("d planes", &host(planes.grad(&grads).unwrap()), &gp, 1e-6);
-    assert_close("d coords", &host(coords.grad(&grads).unwrap()), &gc, 1e-6);
-    assert_close("forward", &host(out), &forward_host(&pv, &cv, dims), 1e-6);
+    let weights = Tensor::<3>::from_data(TensorData::new(wv.clone(), [1, dims.m, dims.c]), &device);
+    let grads = (trigrid_sample(planes.clone(), coords.clone()) * weights).sum().backward();
+    let (gp, gc) = (host(planes.grad(&grads).unwrap()), host(coords.grad(&grads).unwrap()));
+    let eps = 1e-3f32;
+    let numeric = |values: &[f32], i: usize, is_plane: bool| {
+        let (mut a, mut b) = (values.to_vec(), values.to_vec());
+        a[i] += eps;
+        b[i] -= eps;
+        let (la, lb) =
+            if is_plane { (loss_of(&a, &cv), loss_of(&b, &cv)) } else { (loss_of(&pv, &a), loss_of(&pv, &b)) };
+        ((la - lb) / (2.0 * eps as f64)) as f32
+    };
+    let np: Vec<f32> = (0..pv.len()).map(|i| numeric(&pv, i, true)).collect();
+    let nc: Vec<f32> = (0..cv.len()).map(|i| numeric(&cv, i, false)).collect();
+    assert!(np.iter().any(|v| v.abs() > 1e-2) && nc.iter().any(|v| v.abs() > 1e-2));
+    assert_close("d planes vs finite differences", &gp, &np, 1e-3);
+    assert_close("d coords vs finite differences", &gc, &nc, 1e-2);
 }
 
 #[test]
@@ -646,7 +681,12 @@ fn camera_labels_round_trip_through_opencv_cameras() {
     // The back view looks along +z from z = −2.7.
     let back_view = orbit_label(std::f32::consts::PI, 0.0, Vec3::ZERO, 2.7);
     assert!((back_view[11] + 2.7).abs() < 1e-5 && (back_view[10] - 1.0).abs() < 1e-5, "{back_view:?}");
-    let _ = label(glam::Mat4::IDENTITY, avatarback::prior::camera::panohead_intrinsics());
+    // Layout: cam2world row-major (translation in entries 3, 7, 11), then the intrinsics row-major.
+    let k = avatarback::prior::camera::panohead_intrinsics();
+    let l = label(glam::Mat4::from_translation(Vec3::new(1.0, 2.0, 3.0)), k);
+    assert_eq!([l[3], l[7], l[11], l[15]], [1.0, 2.0, 3.0, 1.0]);
+    assert_eq!([l[0], l[5], l[10]], [1.0, 1.0, 1.0]);
+    assert_eq!(&l[16..], &k[..]);
 }
 
 // ---------------------------------------------------------------------------------------------------------------

@@ -119,9 +119,15 @@ fn gsplat_fixtures_match_on_cpu() {
 
 #[test]
 fn gsplat_fixtures_match_on_ndarray() {
-    #[allow(deprecated)]
-    let d = Device::ndarray();
-    check_fixture(&d, "tiny_case");
+    for name in ["tiny_case", "basic_case"] {
+        check_fixture(&ndarray(), name);
+    }
+}
+
+/// burn-ndarray (deprecated upstream, still selectable with `--device ndarray`).
+#[allow(deprecated)]
+fn ndarray() -> Device {
+    Device::ndarray()
 }
 
 #[test]
@@ -350,6 +356,12 @@ fn finite_differences_cpu_autodiff() {
 }
 
 #[test]
+fn finite_differences_ndarray_autodiff() {
+    let (_, cam) = fd_scene();
+    finite_difference_check(&TensorRenderer { device: ndarray(), cam }, "ndarray autodiff", &fd_options());
+}
+
+#[test]
 fn finite_differences_wgpu() {
     let Some(device) = wgpu() else { return };
     let (_, cam) = fd_scene();
@@ -462,9 +474,20 @@ fn non_finite_inputs_do_not_poison_other_pixels() {
     let (img, radii) = render_on(&Device::flex(), &bad, &cam, [0.5; 3], &opts);
     assert_eq!(img, base, "non-finite splats changed the image");
     assert!(radii[cloud.len()..].iter().all(|r| *r == 0.0));
-    // A splat with a NaN quaternion is dropped; everything stays finite.
-    let (img, _) = render_on(&Device::flex(), &nan_quat, &cam, [0.5; 3], &opts);
+    // A splat with a NaN quaternion is dropped: radius 0, and the image is that of the scene without it.
+    let (img, radii) = render_on(&Device::flex(), &nan_quat, &cam, [0.5; 3], &opts);
     assert!(img.iter().all(|v| v.is_finite()));
+    assert_eq!(radii[0], 0.0, "the NaN-quaternion splat was not dropped");
+    let without_first = GaussianCloud {
+        means: cloud.means[3..].to_vec(),
+        quats: cloud.quats[4..].to_vec(),
+        log_scales: cloud.log_scales[3..].to_vec(),
+        opacities: cloud.opacities[1..].to_vec(),
+        sh: cloud.sh[48..].to_vec(),
+        ..cloud.clone()
+    };
+    let (img_without, _) = render_on(&Device::flex(), &without_first, &cam, [0.5; 3], &opts);
+    assert_eq!(img, img_without, "the dropped splat still contributes");
     let g = HostRenderer { cam }.grads(&bad, [0.5; 3], &weights(40 * 30 * 5), &opts);
     for (name, v) in g {
         assert!(v.iter().all(|x| x.is_finite()), "{name} gradient not finite");
@@ -475,15 +498,24 @@ fn non_finite_inputs_do_not_poison_other_pixels() {
 fn cpu_render_is_bitwise_deterministic_across_thread_counts() {
     let cam = Camera::look_at(Vec3::new(0.0, 0.0, 0.6), Vec3::ZERO, Vec3::Y, 120, 90, 180.0, 180.0);
     let cloud = splat::bench::head_scene(4000, 11);
+    let opts = RenderOptions::default();
     let run = |threads: usize| {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-        pool.install(|| HostRenderer { cam }.grads(&cloud, [1.0; 3], &weights(120 * 90 * 5), &RenderOptions::default()))
+        pool.install(|| {
+            let setup = RenderSetup::new(cam, opts, cloud.sh_coeffs());
+            let image = cpu::forward_host(&host(&cloud, [1.0; 3]), &setup).image;
+            let grads = HostRenderer { cam }.grads(&cloud, [1.0; 3], &weights(120 * 90 * 5), &opts);
+            (image, grads)
+        })
     };
-    let one = run(1);
-    let three = run(3);
-    for ((n, a), (_, b)) in one.iter().zip(&three) {
-        let same = a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits());
-        assert!(same, "{n} differs between 1 and 3 threads");
+    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<u32>>();
+    let (image_one, one) = run(1);
+    for threads in [2, 3] {
+        let (image, other) = run(threads);
+        assert!(bits(&image_one) == bits(&image), "the forward image differs between 1 and {threads} threads");
+        for ((n, a), (_, b)) in one.iter().zip(&other) {
+            assert!(bits(a) == bits(b), "{n} gradient differs between 1 and {threads} threads");
+        }
     }
 }
 

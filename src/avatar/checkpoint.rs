@@ -25,9 +25,19 @@ pub const FORMAT: &str = "avatarback-checkpoint-1";
 #[derive(Debug, Clone, PartialEq)]
 pub enum HostTensor {
     /// 32-bit floats, row-major.
-    F32 { shape: Vec<usize>, data: Vec<f32> },
+    F32 {
+        /// Dimensions.
+        shape: Vec<usize>,
+        /// Values.
+        data: Vec<f32>,
+    },
     /// 32-bit integers, row-major.
-    I32 { shape: Vec<usize>, data: Vec<i32> },
+    I32 {
+        /// Dimensions.
+        shape: Vec<usize>,
+        /// Values.
+        data: Vec<i32>,
+    },
 }
 
 impl HostTensor {

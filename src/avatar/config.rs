@@ -187,7 +187,7 @@ impl FitConfig {
             ("checkpoint.interval", self.checkpoint.interval as f64),
         ];
         for (name, v) in positive {
-            if !(v > 0.0) {
+            if v.is_nan() || v <= 0.0 {
                 return Err(format!("{name} must be positive"));
             }
         }

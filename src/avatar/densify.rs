@@ -66,9 +66,11 @@ pub struct DensifyPlan {
     pub log_scale_overrides: Vec<(usize, [f32; 3])>,
     /// New binding.
     pub binding: Vec<u32>,
-    /// Counts for the log.
+    /// Gaussians cloned (small ones under a high gradient).
     pub cloned: usize,
+    /// Gaussians split (large ones under a high gradient).
     pub split: usize,
+    /// Gaussians pruned (transparent, or too large on screen or in the world).
     pub pruned: usize,
 }
 
@@ -313,6 +315,10 @@ mod tests {
         let a = plan_densify(&f.input(), &params(), &mut ChaCha8Rng::seed_from_u64(7));
         let b = plan_densify(&f.input(), &params(), &mut ChaCha8Rng::seed_from_u64(7));
         assert_eq!(a, b);
+        // The split children's positions are drawn from the stream: another seed moves them, nothing else.
+        let c = plan_densify(&f.input(), &params(), &mut ChaCha8Rng::seed_from_u64(8));
+        assert_ne!(a.mean_overrides, c.mean_overrides);
+        assert_eq!((a.source, a.binding, a.log_scale_overrides), (c.source, c.binding, c.log_scale_overrides));
     }
 
     #[test]
@@ -323,5 +329,11 @@ mod tests {
         let plan = plan_densify(&f.input(), &p, &mut ChaCha8Rng::seed_from_u64(1));
         // Old rows are all too large on screen; each face keeps its old rows when nothing else survives there.
         assert!(face_counts(&plan.binding, 3).iter().all(|&c| c > 0), "{:?}", plan.binding);
+        // Without screen-size pruning only row 4 goes (transparent); with it, the too-large old rows of faces 0
+        // and 1 go as well, since their new clone / split children survive there; row 3 is face 2's only one.
+        let without = plan_densify(&f.input(), &params(), &mut ChaCha8Rng::seed_from_u64(1));
+        assert_eq!(without.pruned, 1);
+        assert!(plan.pruned > without.pruned, "screen-size pruning removed nothing: {plan:?}");
+        assert!(plan.source.contains(&3) && !plan.binding.is_empty());
     }
 }

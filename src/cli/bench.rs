@@ -7,6 +7,7 @@ use anyhow::Result;
 use crate::device::{self, Backend};
 use crate::splat::{bench, ply};
 
+/// The benchmarks.
 #[derive(Debug, clap::Subcommand)]
 pub enum BenchCommand {
     /// Splat renderer: forward and forward+backward at 802×550 on head-like scenes.
@@ -15,6 +16,7 @@ pub enum BenchCommand {
     Prior(crate::prior::bench::PriorBenchArgs),
 }
 
+/// Arguments of `bench render`.
 #[derive(Debug, clap::Args)]
 pub struct RenderArgs {
     /// Scene sizes to generate (seeded head-like layout), e.g. 10k,100k,1m.
@@ -47,6 +49,7 @@ fn parse_size(s: &str) -> Result<usize> {
     Ok((v * mul as f64) as usize)
 }
 
+/// Runs a benchmark and prints its table.
 pub fn run(cmd: BenchCommand) -> Result<()> {
     match cmd {
         BenchCommand::Render(args) => run_render(args),

@@ -12,6 +12,7 @@ use crate::data::appearance::Hairstyle;
 use crate::data::capture::{make_procedural_subject, make_scan_subject, CaptureConfig};
 use crate::error::input_error;
 
+/// Arguments of `avatarback capture`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// Output dataset folder. It is written complete or not at all (the capture goes to a temporary sibling folder

@@ -12,10 +12,12 @@ pub mod render;
 #[derive(Debug, Parser)]
 #[command(name = "avatarback", version, about, long_about = None)]
 pub struct Cli {
+    /// The subcommand.
     #[command(subcommand)]
     pub command: Command,
 }
 
+/// The subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Reconstruct a GaussianAvatars-style avatar (the main job; no arguments = the embedded demo).

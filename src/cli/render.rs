@@ -10,6 +10,7 @@ use crate::error::input_error;
 use crate::splat::camera::FrameCamera;
 use crate::splat::{self, ply, RenderOptions};
 
+/// Arguments of `avatarback render`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// INRIA 3DGS PLY to render (world-space Gaussians).
@@ -68,6 +69,7 @@ pub fn read_camera_file(path: &Path) -> Result<(splat::Camera, Option<[f32; 3]>)
     Ok((cam, file.background))
 }
 
+/// Renders the PLY and writes the outputs.
 pub fn run(args: Args) -> Result<()> {
     if !(args.max_alpha > 0.0 && args.max_alpha < 1.0) {
         return Err(input_error("--max-alpha", format!("{} is not in (0, 1)", args.max_alpha)));

@@ -23,7 +23,7 @@ const MIN_MSE: f64 = 1e-10;
 /// When the slices differ in length or are not a whole number of pixels (a programming error, not bad input).
 pub fn psnr(a: &[f32], b: &[f32], channels: usize, mode: PsnrMode) -> f64 {
     assert_eq!(a.len(), b.len(), "psnr: images differ in size");
-    assert!(channels > 0 && a.len() % channels == 0, "psnr: not a whole number of pixels");
+    assert!(channels > 0 && a.len().is_multiple_of(channels), "psnr: not a whole number of pixels");
     let per_channel = per_channel_sse(a, b, channels);
     let pixels = (a.len() / channels) as f64;
     match mode {

@@ -73,7 +73,7 @@ pub fn run_training_stage(
     while !trainer.finished() {
         let report = trainer.step();
         let it = report.step;
-        if spec.eval_interval > 0 && it % spec.eval_interval == 0 {
+        if spec.eval_interval > 0 && it.is_multiple_of(spec.eval_interval) {
             record_validation(&mut trainer, spec.eval_views, it);
         }
         if let (Some(loss), Some(psnr)) = (report.loss, report.psnr) {
@@ -81,7 +81,7 @@ pub fn run_training_stage(
             bar.set_message(format!("loss {shown:.4}  psnr {psnr:5.2} dB  {} gaussians", trainer.avatar.len()));
         }
         bar.set_position(it);
-        if it % spec.checkpoint.interval == 0 || trainer.finished() {
+        if it.is_multiple_of(spec.checkpoint.interval) || trainer.finished() {
             write_checkpoint(&ckpt_dir, &trainer.to_checkpoint(), spec.checkpoint.keep)?;
             if ctx.stop_at.is_some_and(|s| it >= s) && !trainer.finished() {
                 bar.abandon();

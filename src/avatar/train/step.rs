@@ -64,7 +64,7 @@ impl Trainer {
                 loss = loss + l.mul_scalar(term.weight());
             }
         }
-        let measure = it % cfg.log_interval == 0 || it == cfg.iterations;
+        let measure = it.is_multiple_of(cfg.log_interval) || it == cfg.iterations;
         let loss_value = measure.then(|| loss.clone().inner().into_scalar::<f32>() as f64);
         let psnr_value = measure.then(|| image_psnr(out.rgb.clone().inner(), view.image.clone()));
         let grads = loss.backward();
@@ -121,9 +121,10 @@ impl Trainer {
     /// Densify and prune, or reset opacity, when iteration `it` calls for it: (counts, opacity replaced).
     fn density_control(&mut self, it: u64, face_scale: Tensor<1>) -> (Option<(usize, usize, usize)>, bool) {
         let cfg = &self.cfg;
-        let densify = it > cfg.densify_from_iter && it % cfg.densification_interval == 0;
+        let densify = it > cfg.densify_from_iter && it.is_multiple_of(cfg.densification_interval);
         let screen_pruning = it > cfg.opacity_reset_interval;
-        let reset = it % cfg.opacity_reset_interval == 0 || (cfg.white_background && it == cfg.densify_from_iter);
+        let reset =
+            it.is_multiple_of(cfg.opacity_reset_interval) || (cfg.white_background && it == cfg.densify_from_iter);
         let densified = densify.then(|| self.densify_and_prune(face_scale, screen_pruning));
         if reset {
             self.reset_opacity();

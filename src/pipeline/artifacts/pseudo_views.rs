@@ -129,8 +129,8 @@ impl PseudoViews {
                 let mut data = Vec::with_capacity((w * h * 3) as usize);
                 for (p, m) in v.image.pixels().zip(v.mask.pixels()) {
                     let a = m.0[0] as f32 / 255.0;
-                    for c in 0..3 {
-                        data.push(p.0[c] as f32 / 255.0 * a + background[c] * (1.0 - a));
+                    for (value, bg) in p.0.iter().zip(background) {
+                        data.push(*value as f32 / 255.0 * a + bg * (1.0 - a));
                     }
                 }
                 let image = Tensor::<3>::from_data(TensorData::new(data, [h as usize, w as usize, 3]), device);
