@@ -4,11 +4,11 @@
 @group(0) @binding(1) var<storage, read_write> coords: array<f32>;
 @group(0) @binding(2) var<storage, read_write> grad: array<f32>;
 @group(0) @binding(3) var<storage, read_write> gcoords: array<f32>;
-@group(0) @binding(4) var<storage, read_write> info: array<u32>;
+@group(0) @binding(4) var<storage, read_write> info: TrigridInfo;
 
 @compute @workgroup_size(256, 1, 1)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    let n = info[0]; let c = info[1]; let d = info[2]; let h = info[3]; let w = info[4]; let m = info[5];
+    let n = info.n; let c = info.c; let d = info.d; let h = info.h; let w = info.w; let m = info.m;
     let pt = thread_index(gid, nwg);
     if (pt >= n * m) { return; }
     let b = pt / m;

@@ -1,5 +1,17 @@
 // Shared helpers of the tri-grid sampling kernels (prepended to each pass).
-// info: [n, c, d, h, w, m] — planes [n*3, c, d, h, w] (channel-first), coords [n, m, 3] in [-1, 1].
+
+// Sizes of one call, bound as `info` (mirrored by `TrigridInfo` in src/prior/trigrid_gpu.rs): planes
+// [n*3, c, d, h, w] (channel-first), coords [n, m, 3] in [-1, 1].
+struct TrigridInfo {
+    n: u32,
+    c: u32,
+    d: u32,
+    h: u32,
+    w: u32,
+    m: u32,
+    pad0: u32,
+    pad1: u32,
+}
 
 fn trigrid_project(p: vec3<f32>, k: u32) -> vec3<f32> {
     // Grid order (W, H, D): plane 0 -> (x, y, z), plane 1 -> (x, z, y), plane 2 -> (y, z, x).

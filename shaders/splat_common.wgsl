@@ -1,13 +1,7 @@
-// Shared maths of the splat kernels, prepended to each of them (the same equations as src/splat/math.rs).
+// Shared maths of the splat kernels, prepended to each of them (the same equations as src/splat/math/).
 //
-// Every kernel declares `cam: array<f32>` and `info: array<u32>` with this layout:
-//   cam[0..9]   world-to-camera rotation, row-major      cam[9..12]  world-to-camera translation
-//   cam[12..16] fx, fy, cx, cy                             cam[16..19] camera centre in world space
-//   cam[19] near  cam[20] far  cam[21] eps2d  cam[22] max_alpha  cam[23] smooth cut-off band
-//   info[0] N  info[1] K (SH coefficients)  info[2] active bases  info[3] M (intersections)
-//   info[4] width  info[5] height  info[6] tiles per row  info[7] tiles per column
-//   info[8] radius rule (0 INRIA 3σ, 1 gsplat)  info[9] stop rule (0 <, 1 ≤)  info[10] antialiased
-//   info[11] sort size P (power of two ≥ M)
+// Every kernel declares `cam: CamParams` and `info: SplatInfo`, the structs of splat_params.wgsl (prepended
+// before this file).
 
 const PROJ_STRIDE: u32 = 12u;
 const GRAD_STRIDE: u32 = 10u;
@@ -23,11 +17,11 @@ fn sigmoid(x: f32) -> f32 {
 }
 
 fn cam_rotation() -> mat3x3<f32> {
-    // Columns of the row-major matrix stored in cam[0..9].
+    // Columns of the row-major matrix stored in cam.r00..r22.
     return mat3x3<f32>(
-        vec3<f32>(cam[0], cam[3], cam[6]),
-        vec3<f32>(cam[1], cam[4], cam[7]),
-        vec3<f32>(cam[2], cam[5], cam[8]),
+        vec3<f32>(cam.r00, cam.r10, cam.r20),
+        vec3<f32>(cam.r01, cam.r11, cam.r21),
+        vec3<f32>(cam.r02, cam.r12, cam.r22),
     );
 }
 
@@ -121,7 +115,7 @@ fn sh_basis_grad(d: vec3<f32>, n: u32) -> array<vec3<f32>, 16> {
 
 // Alpha after the cut-off; x = alpha used, y = d(alpha used)/d(alpha); x < 0 means skipped.
 fn cutoff(alpha: f32) -> vec2<f32> {
-    let band = cam[23];
+    let band = cam.smooth_cutoff;
     if (band <= 0.0) {
         if (alpha >= ALPHA_THRESHOLD) { return vec2<f32>(alpha, 1.0); }
         return vec2<f32>(-1.0, 0.0);
@@ -136,7 +130,7 @@ fn cutoff(alpha: f32) -> vec2<f32> {
 }
 
 fn stops(t_next: f32) -> bool {
-    if (info[9] == 0u) { return t_next < T_STOP; }
+    if (info.stop_rule == 0u) { return t_next < T_STOP; }
     return t_next <= T_STOP;
 }
 
@@ -145,16 +139,18 @@ fn power(conic: vec3<f32>, dx: f32, dy: f32) -> f32 {
 }
 
 // The largest σ at which a splat of this opacity can still pass the alpha cut-off (with a margin so that the
-// pre-test never disagrees with the exact one); negative when it never passes. Same as `max_power` in cpu.rs.
+// pre-test never disagrees with the exact one); negative when it never passes. Same as `max_power` in
+// src/splat/cpu/intersections.rs.
 fn max_power(opacity: f32) -> f32 {
-    let band = cam[23];
+    let band = cam.smooth_cutoff;
     var lowest = ALPHA_THRESHOLD;
     if (band > 0.0) { lowest = ALPHA_THRESHOLD - band; }
     if (opacity > lowest) { return log(opacity / lowest) + 1e-3; }
     return -1.0;
 }
 
-// Minimum of σ(μ₂ − p) over the pixel centres of tile (tx, ty): the exact ellipse–tile test of cpu.rs.
+// Minimum of σ(μ₂ − p) over the pixel centres of tile (tx, ty): the exact ellipse–tile test of
+// src/splat/cpu/intersections.rs.
 fn min_power_over_tile(xy: vec2<f32>, conic: vec3<f32>, tx: u32, ty: u32) -> f32 {
     let x0 = f32(tx * TILE); let y0 = f32(ty * TILE);
     let x1 = x0 + f32(TILE); let y1 = y0 + f32(TILE);

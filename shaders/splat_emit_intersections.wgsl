@@ -4,8 +4,8 @@
 @group(0) @binding(0) var<storage, read_write> projected: array<f32>;
 @group(0) @binding(1) var<storage, read_write> rects: array<u32>;
 @group(0) @binding(2) var<storage, read_write> offsets: array<u32>;
-@group(0) @binding(3) var<storage, read_write> info: array<u32>;
-@group(0) @binding(7) var<storage, read_write> cam: array<f32>;
+@group(0) @binding(3) var<storage, read_write> info: SplatInfo;
+@group(0) @binding(7) var<storage, read_write> cam: CamParams;
 @group(0) @binding(4) var<storage, read_write> key_tile: array<u32>;
 @group(0) @binding(5) var<storage, read_write> key_depth: array<u32>;
 @group(0) @binding(6) var<storage, read_write> key_id: array<u32>;
@@ -13,9 +13,9 @@
 @compute @workgroup_size(256, 1, 1)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let i = gid.x + gid.y * nwg.x * 256u;
-    let n = info[0];
-    let m = info[3];
-    let p = info[11];
+    let n = info.n;
+    let m = info.intersections;
+    let p = info.sort_size;
     if (i < n) {
         var at = offsets[i];
         let end = offsets[i + 1u];
@@ -24,7 +24,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         let xy = vec2<f32>(projected[base], projected[base + 1u]);
         let conic = vec3<f32>(projected[base + 2u], projected[base + 3u], projected[base + 4u]);
         let limit = max_power(projected[base + 5u]);
-        let gw = info[6];
+        let gw = info.tiles_x;
         for (var ty = rects[4u * i + 2u]; ty < rects[4u * i + 3u]; ty++) {
             for (var tx = rects[4u * i + 0u]; tx < rects[4u * i + 1u]; tx++) {
                 if (at >= end || min_power_over_tile(xy, conic, tx, ty) > limit) { continue; }

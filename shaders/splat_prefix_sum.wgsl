@@ -4,14 +4,14 @@
 
 @group(0) @binding(0) var<storage, read_write> counts: array<u32>;
 @group(0) @binding(1) var<storage, read_write> offsets: array<u32>;
-@group(0) @binding(2) var<storage, read_write> info: array<u32>;
+@group(0) @binding(2) var<storage, read_write> info: SplatInfo;
 @group(0) @binding(3) var<storage, read_write> total: array<u32>;
 
 var<workgroup> partial: array<u32, 256>;
 
 @compute @workgroup_size(256, 1, 1)
 fn main(@builtin(local_invocation_id) lid: vec3<u32>) {
-    let n = info[0];
+    let n = info.n;
     let per = (n + 255u) / 256u;
     let start = min(lid.x * per, n);
     let end = min(start + per, n);

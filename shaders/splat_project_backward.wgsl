@@ -7,8 +7,8 @@
 @group(0) @binding(2) var<storage, read_write> log_scales: array<f32>;
 @group(0) @binding(3) var<storage, read_write> opacities: array<f32>;
 @group(0) @binding(4) var<storage, read_write> sh: array<f32>;
-@group(0) @binding(5) var<storage, read_write> cam: array<f32>;
-@group(0) @binding(6) var<storage, read_write> info: array<u32>;
+@group(0) @binding(5) var<storage, read_write> cam: CamParams;
+@group(0) @binding(6) var<storage, read_write> info: SplatInfo;
 @group(0) @binding(7) var<storage, read_write> radii: array<f32>;
 @group(0) @binding(8) var<storage, read_write> grads: array<f32>;
 @group(0) @binding(9) var<storage, read_write> d_means: array<f32>;
@@ -27,14 +27,14 @@ fn write_zero(i: u32) {
     for (var c = 0u; c < 4u; c++) { d_quats[4u * i + c] = 0.0; }
     d_opacities[i] = 0.0;
     d_probe[i] = 0.0;
-    let k3 = info[1] * 3u;
+    let k3 = info.sh_coeffs * 3u;
     for (var c = 0u; c < k3; c++) { d_sh[i * k3 + c] = 0.0; }
 }
 
 @compute @workgroup_size(256, 1, 1)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let i = gid.x + gid.y * nwg.x * 256u;
-    if (i >= info[0]) { return; }
+    if (i >= info.n) { return; }
     if (!(radii[i] > 0.0)) { write_zero(i); return; }
     let tr = trace_projection(i);
     if (!tr.ok) { write_zero(i); return; }
@@ -44,7 +44,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     let g_opacity = grads[gb + 5u];
     var g_color = vec3<f32>(grads[gb + 6u], grads[gb + 7u], grads[gb + 8u]);
     let g_depth = grads[gb + 9u];
-    let fx = cam[12]; let fy = cam[13];
+    let fx = cam.fx; let fy = cam.fy;
     let t = tr.t;
     let w = cam_rotation();
 
@@ -52,8 +52,8 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     if (tr.color_raw.x < 0.0) { g_color.x = 0.0; }
     if (tr.color_raw.y < 0.0) { g_color.y = 0.0; }
     if (tr.color_raw.z < 0.0) { g_color.z = 0.0; }
-    let n = info[2];
-    let kk = info[1];
+    let n = info.sh_active;
+    let kk = info.sh_coeffs;
     let basis = sh_basis(tr.view_dir, n);
     let basis_grad = sh_basis_grad(tr.view_dir, n);
     var d_dir = vec3<f32>(0.0);
@@ -80,9 +80,9 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     let qm = mat2x2<f32>(vec2<f32>(c * inv_det, -b * inv_det), vec2<f32>(-b * inv_det, a * inv_det));
     let gq = mat2x2<f32>(vec2<f32>(g_conic.x, 0.5 * g_conic.y), vec2<f32>(0.5 * g_conic.y, g_conic.z));
     var g2 = qm * gq * qm * -1.0;
-    if (info[10] != 0u && tr.rho > 0.0) {
+    if (info.antialiased != 0u && tr.rho > 0.0) {
         let d_rho = g_opacity * base_opacity;
-        let eps = cam[21];
+        let eps = cam.eps2d;
         let adj = mat2x2<f32>(vec2<f32>(c - eps, -b), vec2<f32>(-b, a - eps));
         g2 += d_rho * 0.5 * (adj * (1.0 / (tr.rho * tr.det)) - qm * tr.rho);
     }
@@ -134,7 +134,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     }
     for (var cc = 0u; cc < 4u; cc++) { d_quats[4u * i + cc] = d_quat[cc]; }
     d_opacities[i] = d_logit;
-    let half_w = f32(info[4]) * 0.5;
-    let half_h = f32(info[5]) * 0.5;
+    let half_w = f32(info.width) * 0.5;
+    let half_h = f32(info.height) * 0.5;
     d_probe[i] = sqrt((g_xy.x * half_w) * (g_xy.x * half_w) + (g_xy.y * half_h) * (g_xy.y * half_h));
 }

@@ -6,8 +6,8 @@
 @group(0) @binding(2) var<storage, read_write> log_scales: array<f32>;
 @group(0) @binding(3) var<storage, read_write> opacities: array<f32>;
 @group(0) @binding(4) var<storage, read_write> sh: array<f32>;
-@group(0) @binding(5) var<storage, read_write> cam: array<f32>;
-@group(0) @binding(6) var<storage, read_write> info: array<u32>;
+@group(0) @binding(5) var<storage, read_write> cam: CamParams;
+@group(0) @binding(6) var<storage, read_write> info: SplatInfo;
 @group(0) @binding(7) var<storage, read_write> projected: array<f32>;
 @group(0) @binding(8) var<storage, read_write> radii: array<f32>;
 @group(0) @binding(9) var<storage, read_write> rects: array<u32>;
@@ -23,15 +23,15 @@ fn cull(i: u32) {
 @compute @workgroup_size(256, 1, 1)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let i = gid.x + gid.y * nwg.x * 256u;
-    if (i >= info[0]) { return; }
+    if (i >= info.n) { return; }
     let tr = trace_projection(i);
     if (!tr.ok) { cull(i); return; }
-    let fx = cam[12]; let fy = cam[13];
-    let xy = vec2<f32>(fx * tr.t.x / tr.t.z + cam[14], fy * tr.t.y / tr.t.z + cam[15]);
+    let fx = cam.fx; let fy = cam.fy;
+    let xy = vec2<f32>(fx * tr.t.x / tr.t.z + cam.cx, fy * tr.t.y / tr.t.z + cam.cy);
     if (!(is_finite_f(xy.x) && is_finite_f(xy.y))) { cull(i); return; }
     let a = tr.cov2.x; let b = tr.cov2.y; let c = tr.cov2.z;
     var rx = 0.0; var ry = 0.0; var radius = 0.0;
-    if (info[8] == 0u) {
+    if (info.radius_rule == 0u) {
         let mid = 0.5 * (a + c);
         let lambda = mid + sqrt(max(mid * mid - tr.det, 0.1));
         radius = ceil(3.0 * sqrt(lambda));
@@ -44,7 +44,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         radius = max(rx, ry);
     }
     if (!(radius > 0.0)) { cull(i); return; }
-    let gw = f32(info[6]); let gh = f32(info[7]);
+    let gw = f32(info.tiles_x); let gh = f32(info.tiles_y);
     let tile = f32(TILE);
     let x0 = u32(clamp(floor((xy.x - rx) / tile), 0.0, gw));
     let x1 = u32(clamp(ceil((xy.x + rx) / tile), 0.0, gw));

@@ -6,8 +6,8 @@
 @group(0) @binding(1) var<storage, read_write> isect_ids: array<u32>;
 @group(0) @binding(2) var<storage, read_write> tile_offsets: array<u32>;
 @group(0) @binding(3) var<storage, read_write> background: array<f32>;
-@group(0) @binding(4) var<storage, read_write> cam: array<f32>;
-@group(0) @binding(5) var<storage, read_write> info: array<u32>;
+@group(0) @binding(4) var<storage, read_write> cam: CamParams;
+@group(0) @binding(5) var<storage, read_write> info: SplatInfo;
 @group(0) @binding(6) var<storage, read_write> grad_image: array<f32>;
 @group(0) @binding(7) var<storage, read_write> final_t: array<f32>;
 @group(0) @binding(8) var<storage, read_write> last: array<u32>;
@@ -36,9 +36,9 @@ fn add_f32(idx: u32, v: f32) {
 @compute @workgroup_size(16, 16, 1)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
         @builtin(local_invocation_index) li: u32) {
-    let width = info[4];
-    let height = info[5];
-    let tile = wid.y * info[6] + wid.x;
+    let width = info.width;
+    let height = info.height;
+    let tile = wid.y * info.tiles_x + wid.x;
     let px = wid.x * TILE + lid.x;
     let py = wid.y * TILE + lid.y;
     let inside = px < width && py < height;
@@ -65,7 +65,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid
     let end = workgroupUniformLoad(&w_max_last);
     let bg_dot = background[0] * g_color.x + background[1] * g_color.y + background[2] * g_color.z;
     let p = vec2<f32>(f32(px) + 0.5, f32(py) + 0.5);
-    let max_alpha = cam[22];
+    let max_alpha = cam.max_alpha;
     var t = t_final;
     var behind = vec4<f32>(0.0);
     var b_end = end;

@@ -6,8 +6,8 @@
 @group(0) @binding(1) var<storage, read_write> isect_ids: array<u32>;
 @group(0) @binding(2) var<storage, read_write> tile_offsets: array<u32>;
 @group(0) @binding(3) var<storage, read_write> background: array<f32>;
-@group(0) @binding(4) var<storage, read_write> cam: array<f32>;
-@group(0) @binding(5) var<storage, read_write> info: array<u32>;
+@group(0) @binding(4) var<storage, read_write> cam: CamParams;
+@group(0) @binding(5) var<storage, read_write> info: SplatInfo;
 @group(0) @binding(6) var<storage, read_write> image: array<f32>;
 @group(0) @binding(7) var<storage, read_write> final_t: array<f32>;
 @group(0) @binding(8) var<storage, read_write> last: array<u32>;
@@ -24,9 +24,9 @@ var<workgroup> w_all_done: u32;
 @compute @workgroup_size(16, 16, 1)
 fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
         @builtin(local_invocation_index) li: u32) {
-    let width = info[4];
-    let height = info[5];
-    let tile = wid.y * info[6] + wid.x;
+    let width = info.width;
+    let height = info.height;
+    let tile = wid.y * info.tiles_x + wid.x;
     let px = wid.x * TILE + lid.x;
     let py = wid.y * TILE + lid.y;
     let inside = px < width && py < height;
@@ -38,7 +38,7 @@ fn main(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid
     let start = workgroupUniformLoad(&w_start);
     let end = workgroupUniformLoad(&w_end);
     let p = vec2<f32>(f32(px) + 0.5, f32(py) + 0.5);
-    let max_alpha = cam[22];
+    let max_alpha = cam.max_alpha;
     var t = 1.0;
     var acc = vec4<f32>(0.0);
     var last_idx = start;

@@ -1,5 +1,6 @@
 // Projection of one splat from the parameter buffers (means, quats, log_scales, opacities, sh): the same steps
-// as `trace_projection` in src/splat/math.rs. Prepended, after splat_common.wgsl, to the projection kernels.
+// as `trace_projection` in src/splat/math/project.rs. Prepended, after splat_params.wgsl and splat_common.wgsl, to
+// the projection kernels.
 
 struct Trace {
     ok: bool,
@@ -25,7 +26,7 @@ struct Trace {
 }
 
 fn sh_coeff(i: u32, k: u32) -> vec3<f32> {
-    let base = (i * info[1] + k) * 3u;
+    let base = (i * info.sh_coeffs + k) * 3u;
     return vec3<f32>(sh[base], sh[base + 1u], sh[base + 2u]);
 }
 
@@ -45,15 +46,15 @@ fn trace_projection(i: u32) -> Trace {
     tr.q_norm = sqrt(qn2);
     tr.q = quat / tr.q_norm;
     let w = cam_rotation();
-    let t = w * mean + vec3<f32>(cam[9], cam[10], cam[11]);
-    if (!(t.z > cam[19] && t.z < cam[20])) { return tr; }
+    let t = w * mean + vec3<f32>(cam.tx, cam.ty, cam.tz);
+    if (!(t.z > cam.near && t.z < cam.far)) { return tr; }
     tr.t = t;
     tr.rot = quat_to_rotmat(tr.q);
     tr.scale = exp(log_scale);
     let m = tr.rot * mat3x3<f32>(vec3<f32>(tr.scale.x, 0.0, 0.0), vec3<f32>(0.0, tr.scale.y, 0.0), vec3<f32>(0.0, 0.0, tr.scale.z));
     let cov3 = m * transpose(m);
-    let fx = cam[12]; let fy = cam[13]; let cx = cam[14]; let cy = cam[15];
-    let width = f32(info[4]); let height = f32(info[5]);
+    let fx = cam.fx; let fy = cam.fy; let cx = cam.cx; let cy = cam.cy;
+    let width = f32(info.width); let height = f32(info.height);
     let tan_fx = width / (2.0 * fx);
     let tan_fy = height / (2.0 * fy);
     let lim_x_neg = cx / fx + 0.3 * tan_fx;
@@ -73,18 +74,18 @@ fn trace_projection(i: u32) -> Trace {
     let b = dot(tr.j0, tr.cov_cam * tr.j1);
     let c0 = dot(tr.j1, tr.cov_cam * tr.j1);
     let det0 = a0 * c0 - b * b;
-    let a = a0 + cam[21];
-    let c = c0 + cam[21];
+    let a = a0 + cam.eps2d;
+    let c = c0 + cam.eps2d;
     tr.det = a * c - b * b;
     if (!(tr.det > 0.0)) { return tr; }
     tr.cov2 = vec3<f32>(a, b, c);
     tr.rho = 1.0;
-    if (info[10] != 0u) { tr.rho = sqrt(max(det0 / tr.det, 0.0)); }
+    if (info.antialiased != 0u) { tr.rho = sqrt(max(det0 / tr.det, 0.0)); }
     tr.opacity = sigmoid(logit) * tr.rho;
-    let to_mean = mean - vec3<f32>(cam[16], cam[17], cam[18]);
+    let to_mean = mean - vec3<f32>(cam.center_x, cam.center_y, cam.center_z);
     tr.view_dist = max(length(to_mean), 1e-12);
     tr.view_dir = to_mean / tr.view_dist;
-    let n = info[2];
+    let n = info.sh_active;
     let basis = sh_basis(tr.view_dir, n);
     var color = vec3<f32>(0.5);
     for (var k = 0u; k < n; k++) {

@@ -10,8 +10,11 @@
 //! binds and trains Gaussians on it, [`pipeline`] runs the stages of a fit, [`prior`] is the tri-plane generator,
 //! [`data`] reads and writes datasets, [`metrics`] scores images, [`cli`] is the command line; [`files`] writes
 //! outputs atomically, [`error`] classifies errors for exit codes and [`failpoint`] lets tests crash the process.
+//! [`wgsl`] launches the hand-written WGSL passes of the renderer and the generator, and [`bench_util`] holds what
+//! the two benchmarks share.
 
 pub mod avatar;
+pub mod bench_util;
 pub mod cli;
 pub mod data;
 pub mod device;
@@ -24,3 +27,4 @@ pub mod pipeline;
 pub mod prior;
 pub mod splat;
 pub mod tensor_ops;
+pub mod wgsl;

@@ -402,6 +402,56 @@ fn cpu_and_wgpu_agree_on_random_scenes() {
     }
 }
 
+// ---- single GPU passes --------------------------------------------------------------------------------------------
+
+/// Deterministic pseudo-random u32s (a 64-bit LCG), each below `bound`.
+fn lcg_values(n: usize, seed: u64, bound: u32) -> Vec<u32> {
+    let mut state = seed;
+    (0..n)
+        .map(|_| {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((state >> 33) as u32) % bound
+        })
+        .collect()
+}
+
+#[test]
+fn gpu_bitonic_sort_matches_a_host_sort() {
+    let Some(gpu) = wgpu() else { return };
+    // 3000 keys (not a power of two) over few tiles and depths, so ties on the tile, on (tile, depth) and whole
+    // duplicate keys all occur; then a power-of-two length and a single key.
+    for (n, seed) in [(3000usize, 1u64), (1024, 2), (1, 3)] {
+        let tiles = lcg_values(n, seed, 24);
+        let depths = lcg_values(n, seed + 10, 40);
+        let ids = lcg_values(n, seed + 20, 500);
+        let keys: Vec<[u32; 3]> = (0..n).map(|i| [tiles[i], depths[i], ids[i]]).collect();
+        let mut expected = keys.clone();
+        expected.sort();
+        assert!(n < 3000 || expected.windows(2).any(|w| w[0] == w[1]), "the input should hold duplicate keys");
+        let sorted = splat::gpu::sort_keys_on(&gpu, &keys).expect("sort on wgpu");
+        assert_eq!(sorted, expected, "{n} keys");
+    }
+}
+
+#[test]
+fn gpu_prefix_sum_matches_a_host_exclusive_scan() {
+    let Some(gpu) = wgpu() else { return };
+    // 3001 counts (not a multiple of the 256 threads) with zeros among them; then fewer counts than threads.
+    for (n, seed) in [(3001usize, 4u64), (100, 5), (1, 6)] {
+        let counts = lcg_values(n, seed, 9);
+        let mut expected = Vec::with_capacity(n + 1);
+        let mut run = 0u32;
+        for &c in &counts {
+            expected.push(run);
+            run += c;
+        }
+        expected.push(run);
+        let (offsets, total) = splat::gpu::prefix_sum_on(&gpu, &counts).expect("prefix sum on wgpu");
+        assert_eq!(offsets, expected, "{n} counts");
+        assert_eq!(total, run, "{n} counts: total");
+    }
+}
+
 // ---- invariants ---------------------------------------------------------------------------------------------------
 
 fn small_cam() -> Camera {

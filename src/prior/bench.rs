@@ -17,6 +17,7 @@ use super::config::{NoiseMode, RenderSettings, Sampling};
 use super::generator::{Generator, SynthesisOptions};
 use super::optim::Adam;
 use super::weights::{Architecture, WeightMap};
+use crate::bench_util::{median, peak_rss_bytes};
 use crate::device::{self, Backend};
 
 #[derive(Debug, clap::Args)]
@@ -47,11 +48,6 @@ pub fn run_prior_bench(args: PriorBenchArgs) -> Result<()> {
     Ok(())
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(|a, b| a.total_cmp(b));
-    v[v.len() / 2]
-}
-
 fn timed<F: FnMut()>(runs: usize, mut f: F) -> f64 {
     f();
     median(
@@ -67,10 +63,7 @@ fn timed<F: FnMut()>(runs: usize, mut f: F) -> f64 {
 
 /// Peak resident set size of this process in MiB (Linux `VmHWM`), if known.
 pub fn peak_rss_mib() -> Option<f64> {
-    let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
-    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb / 1024.0)
+    peak_rss_bytes().map(|b| b as f64 / (1024.0 * 1024.0))
 }
 
 fn tiny_settings(g: &mut Generator, meta: &std::collections::HashMap<String, String>) {

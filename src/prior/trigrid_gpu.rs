@@ -1,4 +1,5 @@
-//! The wgpu arm of the tri-grid op: three WGSL passes in `shaders/prior_trigrid_*.wgsl`.
+//! The wgpu arm of the tri-grid op: three WGSL passes in `shaders/prior_trigrid_*.wgsl`, launched through the
+//! shared [`crate::wgsl`] module.
 //!
 //! Forward: one thread per (point, channel) gathers the 3 × 8 corners (consecutive threads take consecutive points of
 //! one channel, so neighbouring threads read neighbouring voxels). Backward to the planes: the same threads scatter
@@ -6,67 +7,62 @@
 //! coordinates: one thread per point, no atomics. Non-f32 tensors take the host path.
 
 use burn::backend::tensor::FloatTensor;
-use burn::backend::wgpu::{into_contiguous, CubeBackend, CubeTensor, KernelSource, SourceKernel, SourceTemplate};
+use burn::backend::wgpu::{into_contiguous, CubeBackend, CubeTensor};
 use burn::backend::TensorMetadata;
 use burn::tensor::DType;
-use burn::tensor::Shape;
-use cubecl::{prelude::KernelId, server::KernelArguments, CubeCount, CubeDim};
+use cubecl::server::Handle;
+use cubecl::CubeDim;
 
 use super::trigrid::{host_backward, host_forward, GridDims, TrigridOps};
+use crate::wgsl::{groups_1d, launch, tensor_like, upload, upload_uniform, wgsl_uniform, WgslPass, F32, WG};
 
 const COMMON: &str = include_str!("../../shaders/prior_trigrid_common.wgsl");
 const FORWARD: &str = include_str!("../../shaders/prior_trigrid_forward.wgsl");
 const BACKWARD_PLANES: &str = include_str!("../../shaders/prior_trigrid_backward_planes.wgsl");
 const BACKWARD_COORDS: &str = include_str!("../../shaders/prior_trigrid_backward_coords.wgsl");
-const WG: u32 = 256;
 
-/// One WGSL pass (the common prelude + its body).
-#[derive(Debug, Clone)]
-struct Pass {
-    name: &'static str,
-    body: &'static str,
-}
-
-impl KernelSource for Pass {
-    fn source(&self) -> SourceTemplate {
-        SourceTemplate::new(format!("{COMMON}\n{}", self.body))
-    }
-    fn id(&self) -> KernelId {
-        KernelId::new::<Self>().info(self.name)
-    }
-    fn lang(&self) -> &'static str {
-        "wgsl"
+wgsl_uniform! {
+    /// Sizes of one call (`struct TrigridInfo` in prior_trigrid_common.wgsl): planes [n·3, c, d, h, w], coords
+    /// [n, m, 3].
+    pub struct TrigridInfo {
+        pub n: u32,
+        pub c: u32,
+        pub d: u32,
+        pub h: u32,
+        pub w: u32,
+        pub m: u32,
+        pub pad0: u32,
+        pub pad1: u32,
     }
 }
 
-fn groups(threads: usize) -> CubeCount {
-    let g = (threads as u32).div_ceil(WG).max(1);
-    let x = g.min(65535);
-    CubeCount::Static(x, g.div_ceil(x), 1)
+impl TrigridInfo {
+    fn new(d: &GridDims) -> Self {
+        let u = |x: usize| x as u32;
+        Self { n: u(d.n), c: u(d.c), d: u(d.d), h: u(d.h), w: u(d.w), m: u(d.m), pad0: 0, pad1: 0 }
+    }
 }
 
-fn launch(like: &CubeTensor, pass: Pass, threads: usize, buffers: Vec<cubecl::server::Handle>) {
-    let cube_dim = CubeDim::new_1d(WG);
-    like.client.launch(
-        Box::new(SourceKernel::new(pass, cube_dim)),
-        groups(threads),
-        KernelArguments::new().with_buffers(buffers.into_iter().map(|h| h.binding()).collect()),
-    );
+/// One pass: the common prelude + its body, 256 threads per workgroup.
+fn pass(name: &'static str, body: &str) -> WgslPass {
+    WgslPass::new(name, body, &[COMMON], CubeDim::new_1d(WG))
 }
 
-fn info(like: &CubeTensor, d: &GridDims) -> cubecl::server::Handle {
-    let v = [d.n, d.c, d.d, d.h, d.w, d.m, 0, 0].map(|x| x as u32);
-    like.client.create_from_slice(bytemuck::cast_slice(&v))
+/// Launches `pass` over `threads` threads on the client of `like`.
+fn run(like: &CubeTensor, pass: WgslPass, threads: usize, buffers: Vec<Handle>) {
+    launch(&like.client, pass, groups_1d(threads), buffers);
 }
 
+/// The `info` block of a call.
+fn info(like: &CubeTensor, d: &GridDims) -> Handle {
+    upload_uniform(&like.client, &TrigridInfo::new(d))
+}
+
+/// An f32 output tensor of `shape`, zero-filled when `zeroed` (the atomically accumulated gradient).
 fn output(like: &CubeTensor, shape: Vec<usize>, zeroed: bool) -> CubeTensor {
     let n: usize = shape.iter().product();
-    let handle = if zeroed {
-        like.client.create_from_slice(bytemuck::cast_slice(&vec![0f32; n.max(1)]))
-    } else {
-        like.client.empty(n.max(1) * 4)
-    };
-    CubeTensor::new_contiguous(like.client.clone(), like.device.clone(), Shape::from(shape), handle, DType::F32)
+    let handle = if zeroed { upload(&like.client, &vec![0f32; n.max(1)]) } else { like.client.empty(n.max(1) * 4) };
+    tensor_like(like, handle, shape, F32)
 }
 
 fn all_f32(ts: &[&CubeTensor]) -> bool {
@@ -81,9 +77,8 @@ impl TrigridOps for CubeBackend {
         let (planes, coords) = (into_contiguous(planes), into_contiguous(coords));
         let dims = GridDims::from_shapes(planes.shape().as_slice(), coords.shape().as_slice());
         let out = output(&planes, vec![dims.n, dims.m, dims.c], false);
-        let pass = Pass { name: "prior_trigrid_forward", body: FORWARD };
         let buffers = vec![planes.handle.clone(), coords.handle.clone(), out.handle.clone(), info(&planes, &dims)];
-        launch(&planes, pass, dims.n * dims.m * dims.c, buffers);
+        run(&planes, pass("prior_trigrid_forward", FORWARD), dims.n * dims.m * dims.c, buffers);
         out
     }
 
@@ -100,13 +95,22 @@ impl TrigridOps for CubeBackend {
         let gplanes = output(&planes, planes.shape().to_vec(), true);
         let gcoords = output(&planes, coords.shape().to_vec(), false);
         let inf = info(&planes, &dims);
-        let pass = Pass { name: "prior_trigrid_backward_planes", body: BACKWARD_PLANES };
         let buffers = vec![coords.handle.clone(), grad.handle.clone(), gplanes.handle.clone(), inf.clone()];
-        launch(&planes, pass, dims.n * dims.m * dims.c, buffers);
-        let pass = Pass { name: "prior_trigrid_backward_coords", body: BACKWARD_COORDS };
+        run(&planes, pass("prior_trigrid_backward_planes", BACKWARD_PLANES), dims.n * dims.m * dims.c, buffers);
         let buffers =
             vec![planes.handle.clone(), coords.handle.clone(), grad.handle.clone(), gcoords.handle.clone(), inf];
-        launch(&planes, pass, dims.n * dims.m, buffers);
+        run(&planes, pass("prior_trigrid_backward_coords", BACKWARD_COORDS), dims.n * dims.m, buffers);
         (gplanes, gcoords)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn trigrid_info_mirrors_the_wgsl_struct() {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/shaders/prior_trigrid_common.wgsl");
+        crate::wgsl::layout::assert_mirrors_wgsl::<TrigridInfo>(path);
     }
 }

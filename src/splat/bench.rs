@@ -10,6 +10,8 @@ use rand_chacha::ChaCha8Rng;
 
 use super::ply::GaussianCloud;
 use super::{cpu, render, Camera, RenderOptions, RenderSetup};
+use crate::bench_util::median;
+pub use crate::bench_util::{peak_rss_bytes, reset_peak_rss};
 
 /// The benchmark camera: 802×550, f = 1500 px, 1 m in front of the head, looking at it.
 pub fn bench_camera() -> Camera {
@@ -50,19 +52,6 @@ pub fn head_scene(n: usize, seed: u64) -> GaussianCloud {
     cloud
 }
 
-/// Peak resident memory of this process in bytes (VmHWM), if the OS tells.
-pub fn peak_rss_bytes() -> Option<u64> {
-    let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
-    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kb * 1024)
-}
-
-/// Resets the peak-memory mark (Linux), so each case reports its own peak.
-pub fn reset_peak_rss() {
-    let _ = std::fs::write("/proc/self/clear_refs", "5");
-}
-
 /// Gaussian-pixel evaluations of one forward: per pixel, the splats walked up to its last contributor.
 pub fn evaluations(cloud: &GaussianCloud, camera: &Camera, options: &RenderOptions) -> u64 {
     let host = cpu::HostSplats {
@@ -96,11 +85,6 @@ pub struct BenchResult {
     pub peak_rss_mb: f64,
     pub evaluations: u64,
     pub evaluations_per_s: f64,
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(|a, b| a.partial_cmp(b).unwrap());
-    v[v.len() / 2]
 }
 
 /// Runs one case: `runs` timed forwards and forward+backwards after one warm-up of each.

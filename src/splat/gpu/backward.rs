@@ -7,16 +7,19 @@ use burn::tensor::Shape;
 use cubecl::{CubeCount, CubeDim};
 
 use super::forward::{contiguous, parameter_buffers};
-use super::kernel::{cam_params, groups_1d, info_params, launch, scratch, upload, WgslPass, COMMON, F32, TRACE};
+use super::prelude::{one_d, COMMON, PARAMS, TRACE};
+use super::uniforms::{CamParams, SplatInfo};
 use crate::splat::math::RASTER_GRAD_STRIDE;
 use crate::splat::op::{RenderSetup, SplatGrads, SplatInputs, SplatState};
 use crate::splat::OUT_CHANNELS;
+use crate::wgsl::{groups_1d, launch, scratch, tensor_like, upload, upload_uniform, WgslPass, F32};
 
 const RASTERIZE_BACKWARD: &str = include_str!("../../../shaders/splat_rasterize_backward.wgsl");
 const PROJECT_BACKWARD: &str = include_str!("../../../shaders/splat_project_backward.wgsl");
 
+/// A float tensor over a gradient buffer.
 fn tensor(like: &CubeTensor, handle: cubecl::server::Handle, shape: Vec<usize>) -> CubeTensor {
-    CubeTensor::new_contiguous(like.client.clone(), like.device.clone(), Shape::from(shape), handle, F32)
+    tensor_like(like, handle, shape, F32)
 }
 
 /// ∂L/∂bg_c = Σ_pixels T_final · ∂L/∂rgb_c, with burn's tensor ops.
@@ -43,12 +46,13 @@ pub fn backward(
     let k = setup.sh_coeffs;
     let (w, h) = (setup.camera.width as usize, setup.camera.height as usize);
     let (gw, gh) = setup.tile_grid();
-    let cam = upload(&client, &cam_params(setup));
-    let info = upload(&client, &info_params(setup, n, m, m.next_power_of_two()));
+    let cam = upload_uniform(&client, &CamParams::new(setup));
+    let info = upload_uniform(&client, &SplatInfo::new(setup, n, m, m.next_power_of_two()));
 
     // 1. Rasterise backward into per-splat screen-space gradients.
     let raster_grads = upload(&client, &vec![0u32; (n * RASTER_GRAD_STRIDE).max(4)]);
-    let raster = WgslPass::new("splat_rasterize_backward", RASTERIZE_BACKWARD, &[COMMON], CubeDim::new_2d(16, 16));
+    let raster =
+        WgslPass::new("splat_rasterize_backward", RASTERIZE_BACKWARD, &[PARAMS, COMMON], CubeDim::new_2d(16, 16));
     launch(
         &client,
         raster,
@@ -74,7 +78,7 @@ pub fn backward(
     let d_opacities = scratch(&client, n);
     let d_sh = scratch(&client, n * k * 3);
     let d_probe = scratch(&client, n);
-    let project = WgslPass::new("splat_project_backward", PROJECT_BACKWARD, &[COMMON, TRACE], CubeDim::new_1d(256));
+    let project = WgslPass::new("splat_project_backward", PROJECT_BACKWARD, &[PARAMS, COMMON, TRACE], one_d());
     launch(
         &client,
         project,
