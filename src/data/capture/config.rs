@@ -1,0 +1,93 @@
+//! The settings of a capture ([`CaptureConfig`], checked before anything is rendered) and what it produced
+//! ([`CaptureSummary`]).
+
+use std::path::PathBuf;
+
+use crate::data::appearance::Hairstyle;
+use crate::error::input_error;
+
+/// Settings of a procedural capture.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct CaptureConfig {
+    /// Seed of the appearance, identity and animation.
+    pub seed: u64,
+    /// Image size as a fraction of 802×550.
+    pub scale: f32,
+    /// Number of timesteps (training + held-out).
+    pub timesteps: usize,
+    /// How many of the last timesteps are held out for self-reenactment (the test split).
+    pub test_timesteps: usize,
+    /// Hairstyle; `None` draws one from the seed.
+    pub hairstyle: Option<Hairstyle>,
+    /// Number of back views (azimuths 90°–270°).
+    pub back_views: usize,
+    /// Samples per pixel along each axis; 0 picks 3 below scale 0.5 and 2 otherwise.
+    pub supersample: u32,
+    /// Show a progress bar.
+    pub progress: bool,
+}
+
+impl Default for CaptureConfig {
+    fn default() -> Self {
+        Self {
+            seed: 0,
+            scale: 1.0,
+            timesteps: 8,
+            test_timesteps: 2,
+            hairstyle: None,
+            back_views: 8,
+            supersample: 0,
+            progress: false,
+        }
+    }
+}
+
+impl CaptureConfig {
+    /// A small, fast capture for demos and tests (scale 0.25, 4 timesteps, 4 back views).
+    pub fn small(seed: u64) -> Self {
+        Self { seed, scale: 0.25, timesteps: 4, test_timesteps: 1, back_views: 4, ..Self::default() }
+    }
+
+    pub(super) fn validate(&self) -> anyhow::Result<()> {
+        if !(self.scale.is_finite() && self.scale > 0.0 && self.scale <= 4.0) {
+            return Err(input_error("--scale", format!("must be in (0, 4], got {}", self.scale)));
+        }
+        if self.timesteps < 2 || self.timesteps > 10_000 {
+            return Err(input_error("--timesteps", format!("must be between 2 and 10000, got {}", self.timesteps)));
+        }
+        if self.test_timesteps == 0 || self.test_timesteps >= self.timesteps {
+            return Err(input_error(
+                "--test-timesteps",
+                format!("must be at least 1 and below --timesteps ({}), got {}", self.timesteps, self.test_timesteps),
+            ));
+        }
+        Ok(())
+    }
+
+    pub(super) fn samples(&self) -> u32 {
+        match self.supersample {
+            0 if self.scale < 0.5 => 3,
+            0 => 2,
+            s => s.min(8),
+        }
+    }
+}
+
+/// What a capture produced.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct CaptureSummary {
+    pub out_dir: PathBuf,
+    pub width: u32,
+    pub height: u32,
+    pub timesteps: usize,
+    pub train_frames: usize,
+    pub val_frames: usize,
+    pub test_frames: usize,
+    pub back_frames: usize,
+    /// The hairstyle (procedural subjects).
+    pub hairstyle: Option<Hairstyle>,
+    /// Triangles rendered per view (head, eyes and hair shell).
+    pub triangles: usize,
+    pub seconds: f64,
+}
