@@ -116,8 +116,8 @@ impl Avatar {
             Tensor::<2>::zeros([faces, rest_cols.max(1)], &device),
         ];
         let gaussians = GAUSSIAN_GROUPS.iter().zip(values).map(|(n, v)| ParamGroup::new(*n, v)).collect();
-        let all = head.params_from_flame(&per_timestep.iter().collect::<Vec<_>>())?;
-        let first = head.params_from_flame(&[&per_timestep[0]])?;
+        let all = head.params_from_flame(&per_timestep.iter().collect::<Vec<_>>()).map_err(|e| e.to_string())?;
+        let first = head.params_from_flame(&[&per_timestep[0]]).map_err(|e| e.to_string())?;
         let head_values = [all.expr, all.rotation, all.neck_pose, all.jaw_pose, all.eyes_pose, all.translation];
         let head_params = HEAD_GROUPS.iter().zip(head_values).map(|(n, v)| ParamGroup::new(*n, v)).collect();
         let faces_flat = head.faces_tensor().reshape([faces * 3]);

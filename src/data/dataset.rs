@@ -15,6 +15,7 @@ use burn::prelude::*;
 
 use super::flame_param::read_flame_params;
 use super::transforms::{FrameEntry, TransformsFile};
+use super::DatasetError;
 use crate::error::input_error;
 use crate::head::FlameParams;
 use crate::splat::Camera;
@@ -232,32 +233,32 @@ fn normalize(path: &Path) -> PathBuf {
 }
 
 /// Resolves a dataset-relative path and checks that it stays inside `fence`.
-fn resolve_path(root: &Path, fence: &Path, rel: &str) -> Result<PathBuf, String> {
+fn resolve_path(root: &Path, fence: &Path, rel: &str) -> Result<PathBuf, DatasetError> {
     let p = Path::new(rel);
     if p.is_absolute()
         || rel.starts_with('/')
         || rel.starts_with('\\')
         || p.components().any(|c| matches!(c, Component::Prefix(_)))
     {
-        return Err(format!("path `{rel}` is absolute; dataset paths must be relative"));
+        return Err(DatasetError::AbsolutePath(rel.to_string()));
     }
     let full = normalize(&root.join(p));
     if !full.starts_with(normalize(fence)) || full.components().any(|c| c == Component::ParentDir) {
-        return Err(format!("path `{rel}` escapes the dataset folder"));
+        return Err(DatasetError::EscapingPath(rel.to_string()));
     }
     Ok(full)
 }
 
 /// Builds a [`Frame`] from a JSON entry.
-fn resolve_frame(file: &TransformsFile, entry: &FrameEntry, root: &Path, fence: &Path) -> Result<Frame, String> {
+fn resolve_frame(file: &TransformsFile, entry: &FrameEntry, root: &Path, fence: &Path) -> Result<Frame, DatasetError> {
     let image_path = resolve_path(root, fence, &entry.file_path)?;
     let mask_path = entry.fg_mask_path.as_deref().map(|m| resolve_path(root, fence, m)).transpose()?;
     if entry.transform_matrix.iter().flatten().any(|v| !v.is_finite()) {
-        return Err("transform_matrix contains NaN or infinite values".into());
+        return Err(DatasetError::NonFiniteTransform);
     }
     let k = file.intrinsics(entry, None)?;
     let camera = Camera::from_c2w_opengl(entry.c2w(), k.width, k.height, k.fx, k.fy, k.cx, k.cy)
-        .ok_or("transform_matrix is not invertible")?;
+        .ok_or(DatasetError::SingularTransform)?;
     Ok(Frame {
         camera,
         timestep: entry.timestep_index,
@@ -336,8 +337,8 @@ mod tests {
         let fence = containment_root(root);
         assert!(resolve_path(root, &fence, "images/00000_00.png").is_ok());
         assert!(resolve_path(root, &fence, "images/../images/a.png").is_ok());
-        assert!(resolve_path(root, &fence, "../other/a.png").unwrap_err().contains("escapes"));
-        assert!(resolve_path(root, &fence, "/etc/passwd").unwrap_err().contains("absolute"));
-        assert!(resolve_path(root, &fence, "images/../../x.png").unwrap_err().contains("escapes"));
+        assert!(resolve_path(root, &fence, "../other/a.png").unwrap_err().to_string().contains("escapes"));
+        assert!(resolve_path(root, &fence, "/etc/passwd").unwrap_err().to_string().contains("absolute"));
+        assert!(resolve_path(root, &fence, "images/../../x.png").unwrap_err().to_string().contains("escapes"));
     }
 }

@@ -9,35 +9,36 @@
 use std::path::Path;
 
 use super::npy::{read_npz, write_npz, NpyArray, Npz};
+use super::DatasetError;
 use crate::error::input_error;
 use crate::head::FlameParams;
 
 /// Reads one parameter file.
 pub fn read_flame_params(path: &Path) -> anyhow::Result<FlameParams> {
     let npz = read_npz(path)?;
-    flame_params_from_npz(&npz).map_err(|msg| input_error(path, msg))
+    flame_params_from_npz(&npz).map_err(|e| input_error(path, e.to_string()))
 }
 
 /// Builds [`FlameParams`] from the arrays of a parameter file.
-pub fn flame_params_from_npz(npz: &Npz) -> Result<FlameParams, String> {
-    let get = |key: &str| npz.get(key).ok_or_else(|| format!("key `{key}` is missing"));
-    let fixed = |key: &str, n: usize| -> Result<Vec<f32>, String> {
+pub fn flame_params_from_npz(npz: &Npz) -> Result<FlameParams, DatasetError> {
+    let get = |key: &str| npz.get(key).ok_or_else(|| DatasetError::MissingKey(key.to_string()));
+    let fixed = |key: &str, n: usize| -> Result<Vec<f32>, DatasetError> {
         let a = get(key)?;
         if a.len() != n {
-            return Err(format!("key `{key}` has shape {:?}, expected {n} values (shape (1,{n}))", a.shape));
+            return Err(DatasetError::KeyLength { key: key.to_string(), shape: a.shape.clone(), n });
         }
         Ok(a.to_f32())
     };
-    let arr3 = |key: &str| -> Result<[f32; 3], String> {
+    let arr3 = |key: &str| -> Result<[f32; 3], DatasetError> {
         let v = fixed(key, 3)?;
         Ok([v[0], v[1], v[2]])
     };
     let eyes = fixed("eyes_pose", 6)?;
-    let offset = |key: &str| -> Result<Option<Vec<f32>>, String> {
+    let offset = |key: &str| -> Result<Option<Vec<f32>>, DatasetError> {
         match npz.get(key) {
             None => Ok(None),
             Some(a) if a.len() % 3 == 0 && a.shape.last() == Some(&3) => Ok(Some(a.to_f32())),
-            Some(a) => Err(format!("key `{key}` has shape {:?}, expected (1, V, 3)", a.shape)),
+            Some(a) => Err(DatasetError::OffsetShape { key: key.to_string(), shape: a.shape.clone() }),
         }
     };
     let params = FlameParams {
@@ -52,7 +53,7 @@ pub fn flame_params_from_npz(npz: &Npz) -> Result<FlameParams, String> {
         dynamic_offset: offset("dynamic_offset")?,
     };
     if !params.is_finite() {
-        return Err("the parameters contain NaN or infinite values".into());
+        return Err(DatasetError::NonFiniteParameters);
     }
     Ok(params)
 }

@@ -9,6 +9,7 @@
 pub mod appearance;
 pub mod capture;
 pub mod dataset;
+mod error;
 pub mod flame_param;
 pub mod npy;
 pub mod raster;
@@ -19,4 +20,5 @@ pub mod transforms;
 
 pub use capture::{make_procedural_subject, make_scan_subject, CaptureConfig, CaptureSummary};
 pub use dataset::{Dataset, Frame, FrameImage, Split};
+pub use error::DatasetError;
 pub use flame_param::{read_flame_params, write_flame_params};

@@ -14,6 +14,55 @@ use anyhow::Context;
 
 use crate::error::input_error;
 
+/// Why a `.npy` array or an `.npz` archive could not be read. Messages are one line without a file name (the
+/// caller adds it); the zip and I/O causes are part of the message, not separate sources, so that an error chain
+/// prints each only once.
+#[derive(Debug, thiserror::Error)]
+pub enum NpyError {
+    /// The file does not start with the `.npy` magic.
+    #[error("not a .npy array (bad magic)")]
+    BadMagic,
+    /// The header ends past the data.
+    #[error("truncated .npy header")]
+    TruncatedHeader,
+    /// A format version other than 1–3.
+    #[error("unsupported .npy format version {0}")]
+    UnsupportedVersion(u8),
+    /// The header is not UTF-8.
+    #[error("the .npy header is not text")]
+    HeaderNotText,
+    /// The header dict lacks a key.
+    #[error("the .npy header has no '{0}'")]
+    MissingHeaderKey(&'static str),
+    /// A multi-dimensional array in Fortran order.
+    #[error("Fortran-order arrays are not supported; save with np.ascontiguousarray")]
+    FortranOrder,
+    /// Fewer data bytes than the shape needs.
+    #[error("array data truncated: {got} of {want} bytes")]
+    TruncatedData { got: usize, want: usize },
+    /// A big-endian dtype.
+    #[error("big-endian arrays ({0}) are not supported")]
+    BigEndian(String),
+    /// A dtype other than the supported ones.
+    #[error("unsupported dtype {0} (expected <f4, <f8, <i4, <i8 or |u1)")]
+    UnsupportedDtype(String),
+    /// A shape entry that is not a number.
+    #[error("bad shape entry `{0}` in the .npy header")]
+    BadShapeEntry(String),
+    /// The archive is not a zip file.
+    #[error("not a valid .npz (zip) archive: {0}")]
+    NotZip(zip::result::ZipError),
+    /// A zip member that cannot be opened.
+    #[error("cannot read .npz member {index}: {error}")]
+    MemberOpen { index: usize, error: zip::result::ZipError },
+    /// A zip member that cannot be read.
+    #[error("cannot read member `{name}`: {error}")]
+    MemberRead { name: String, error: std::io::Error },
+    /// A member that is not a valid `.npy` array.
+    #[error("member `{name}`: {error}")]
+    Member { name: String, error: Box<NpyError> },
+}
+
 /// The element data of an array.
 #[derive(Debug, Clone, PartialEq)]
 pub enum NpyData {
@@ -104,37 +153,36 @@ impl NpyArray {
 }
 
 /// Parses a whole `.npy` file image. Errors are one-line descriptions (the caller adds the file name).
-pub fn parse_npy(bytes: &[u8]) -> Result<NpyArray, String> {
+pub fn parse_npy(bytes: &[u8]) -> Result<NpyArray, NpyError> {
     const MAGIC: &[u8] = b"\x93NUMPY";
     if bytes.len() < 10 || &bytes[..6] != MAGIC {
-        return Err("not a .npy array (bad magic)".into());
+        return Err(NpyError::BadMagic);
     }
     let major = bytes[6];
     let (header_len, start) = match major {
         1 => (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10),
         2 | 3 => {
             if bytes.len() < 12 {
-                return Err("truncated .npy header".into());
+                return Err(NpyError::TruncatedHeader);
             }
             (u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize, 12)
         }
-        v => return Err(format!("unsupported .npy format version {v}")),
+        v => return Err(NpyError::UnsupportedVersion(v)),
     };
     let header_end = start + header_len;
-    let header = bytes.get(start..header_end).ok_or("truncated .npy header")?;
-    let header = std::str::from_utf8(header).map_err(|_| "the .npy header is not text")?;
-    let descr = header_value(header, "descr").ok_or("the .npy header has no 'descr'")?;
+    let header = bytes.get(start..header_end).ok_or(NpyError::TruncatedHeader)?;
+    let header = std::str::from_utf8(header).map_err(|_| NpyError::HeaderNotText)?;
+    let descr = header_value(header, "descr").ok_or(NpyError::MissingHeaderKey("descr"))?;
     let descr = descr.trim_matches(|c| c == '\'' || c == '"');
-    let fortran = header_value(header, "fortran_order").ok_or("the .npy header has no 'fortran_order'")?;
-    let shape = parse_shape(header_value(header, "shape").ok_or("the .npy header has no 'shape'")?)?;
+    let fortran = header_value(header, "fortran_order").ok_or(NpyError::MissingHeaderKey("fortran_order"))?;
+    let shape = parse_shape(header_value(header, "shape").ok_or(NpyError::MissingHeaderKey("shape"))?)?;
     let count: usize = shape.iter().product();
     if fortran.starts_with("True") && shape.iter().filter(|&&d| d > 1).count() > 1 {
-        return Err("Fortran-order arrays are not supported; save with np.ascontiguousarray".into());
+        return Err(NpyError::FortranOrder);
     }
     let body = &bytes[header_end..];
-    let need = |size: usize| -> Result<&[u8], String> {
-        body.get(..count * size)
-            .ok_or_else(|| format!("array data truncated: {} of {} bytes", body.len(), count * size))
+    let need = |size: usize| -> Result<&[u8], NpyError> {
+        body.get(..count * size).ok_or(NpyError::TruncatedData { got: body.len(), want: count * size })
     };
     let data = match descr {
         "<f4" => NpyData::F32(need(4)?.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect()),
@@ -142,8 +190,8 @@ pub fn parse_npy(bytes: &[u8]) -> Result<NpyArray, String> {
         "<i4" => NpyData::I32(need(4)?.chunks_exact(4).map(|b| i32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect()),
         "<i8" => NpyData::I64(need(8)?.chunks_exact(8).map(|b| i64::from_le_bytes(to8(b))).collect()),
         "|u1" | "|b1" | "<u1" => NpyData::U8(need(1)?.to_vec()),
-        d if d.starts_with('>') => return Err(format!("big-endian arrays ({d}) are not supported")),
-        d => return Err(format!("unsupported dtype {d} (expected <f4, <f8, <i4, <i8 or |u1)")),
+        d if d.starts_with('>') => return Err(NpyError::BigEndian(d.to_string())),
+        d => return Err(NpyError::UnsupportedDtype(d.to_string())),
     };
     Ok(NpyArray { shape, data })
 }
@@ -165,13 +213,13 @@ fn header_value<'a>(header: &'a str, key: &str) -> Option<&'a str> {
     Some(rest[..end].trim())
 }
 
-fn parse_shape(text: &str) -> Result<Vec<usize>, String> {
+fn parse_shape(text: &str) -> Result<Vec<usize>, NpyError> {
     let inner = text.trim().trim_start_matches('(').trim_end_matches(')');
     inner
         .split(',')
         .map(str::trim)
         .filter(|s| !s.is_empty())
-        .map(|s| s.parse::<usize>().map_err(|_| format!("bad shape entry `{s}` in the .npy header")))
+        .map(|s| s.parse::<usize>().map_err(|_| NpyError::BadShapeEntry(s.to_string())))
         .collect()
 }
 
@@ -201,20 +249,20 @@ pub type Npz = BTreeMap<String, NpyArray>;
 /// Reads an `.npz` file; errors name the file and, where relevant, the member.
 pub fn read_npz(path: &Path) -> anyhow::Result<Npz> {
     let file = std::fs::File::open(path).map_err(|e| input_error(path, format!("cannot open: {e}")))?;
-    read_npz_from(std::io::BufReader::new(file)).map_err(|msg| input_error(path, msg))
+    read_npz_from(std::io::BufReader::new(file)).map_err(|e| input_error(path, e.to_string()))
 }
 
 /// Reads an `.npz` archive from any seekable reader.
-pub fn read_npz_from<R: Read + Seek>(reader: R) -> Result<Npz, String> {
-    let mut zip = zip::ZipArchive::new(reader).map_err(|e| format!("not a valid .npz (zip) archive: {e}"))?;
+pub fn read_npz_from<R: Read + Seek>(reader: R) -> Result<Npz, NpyError> {
+    let mut zip = zip::ZipArchive::new(reader).map_err(NpyError::NotZip)?;
     let mut out = Npz::new();
     for i in 0..zip.len() {
-        let mut member = zip.by_index(i).map_err(|e| format!("cannot read .npz member {i}: {e}"))?;
+        let mut member = zip.by_index(i).map_err(|error| NpyError::MemberOpen { index: i, error })?;
         let name = member.name().to_string();
         let Some(key) = name.strip_suffix(".npy") else { continue };
         let mut bytes = Vec::with_capacity(member.size() as usize);
-        member.read_to_end(&mut bytes).map_err(|e| format!("cannot read member `{name}`: {e}"))?;
-        let array = parse_npy(&bytes).map_err(|e| format!("member `{name}`: {e}"))?;
+        member.read_to_end(&mut bytes).map_err(|error| NpyError::MemberRead { name: name.clone(), error })?;
+        let array = parse_npy(&bytes).map_err(|e| NpyError::Member { name: name.clone(), error: Box::new(e) })?;
         out.insert(key.to_string(), array);
     }
     Ok(out)
@@ -252,14 +300,14 @@ mod tests {
 
     #[test]
     fn malformed_npy_is_rejected_with_a_reason() {
-        assert!(parse_npy(b"hello").unwrap_err().contains("magic"));
+        assert!(parse_npy(b"hello").unwrap_err().to_string().contains("magic"));
         let mut bytes = write_npy(&NpyArray::f32(&[3], vec![1.0, 2.0, 3.0]));
         bytes.truncate(bytes.len() - 2);
-        assert!(parse_npy(&bytes).unwrap_err().contains("truncated"));
+        assert!(parse_npy(&bytes).unwrap_err().to_string().contains("truncated"));
         let mut be = write_npy(&NpyArray::f32(&[1], vec![1.0]));
         let at = be.windows(3).position(|w| w == b"<f4").unwrap();
         be[at] = b'>';
-        assert!(parse_npy(&be).unwrap_err().contains("big-endian"));
+        assert!(parse_npy(&be).unwrap_err().to_string().contains("big-endian"));
     }
 
     #[test]

@@ -12,6 +12,14 @@ use glam::Vec3;
 
 use crate::error::input_error;
 
+/// Why a scan's texture cannot be used (the loader adds the file name).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ScanError {
+    /// A base-colour texture in a pixel format other than 8-bit grey, grey + alpha, RGB or RGBA.
+    #[error("unsupported base-colour texture format {0:?}")]
+    UnsupportedTextureFormat(gltf::image::Format),
+}
+
 /// An RGB texture in [0,1], row 0 at the top.
 #[derive(Debug, Clone)]
 pub struct Texture {
@@ -184,7 +192,7 @@ fn load_gltf(path: &Path) -> anyhow::Result<Scan> {
                 scan.base_colour = Vec3::new(f[0], f[1], f[2]);
                 if let Some(info) = pbr.base_color_texture() {
                     let data = &images[info.texture().source().index()];
-                    scan.texture = Some(texture_from_gltf(data).map_err(|m| input_error(path, m))?);
+                    scan.texture = Some(texture_from_gltf(data).map_err(|e| input_error(path, e.to_string()))?);
                 }
             }
         }
@@ -195,14 +203,14 @@ fn load_gltf(path: &Path) -> anyhow::Result<Scan> {
     Ok(scan)
 }
 
-fn texture_from_gltf(data: &gltf::image::Data) -> Result<Texture, String> {
+fn texture_from_gltf(data: &gltf::image::Data) -> Result<Texture, ScanError> {
     use gltf::image::Format;
     let channels = match data.format {
         Format::R8G8B8 => 3,
         Format::R8G8B8A8 => 4,
         Format::R8 => 1,
         Format::R8G8 => 2,
-        other => return Err(format!("unsupported base-colour texture format {other:?}")),
+        other => return Err(ScanError::UnsupportedTextureFormat(other)),
     };
     let rgb = data
         .pixels

@@ -6,6 +6,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::DatasetError;
+
 /// One `transforms_*.json` file.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct TransformsFile {
@@ -98,20 +100,20 @@ pub struct Intrinsics {
 impl TransformsFile {
     /// The intrinsics of `frame`, from its own fields, the file's shared fields or the field of view.
     /// `image_size` supplies w/h when neither level has them.
-    pub fn intrinsics(&self, frame: &FrameEntry, image_size: Option<(u32, u32)>) -> Result<Intrinsics, String> {
-        let width = frame.w.or(self.w).or(image_size.map(|s| s.0)).ok_or("the frame has no `w`")?;
-        let height = frame.h.or(self.h).or(image_size.map(|s| s.1)).ok_or("the frame has no `h`")?;
+    pub fn intrinsics(&self, frame: &FrameEntry, image_size: Option<(u32, u32)>) -> Result<Intrinsics, DatasetError> {
+        let width = frame.w.or(self.w).or(image_size.map(|s| s.0)).ok_or(DatasetError::MissingImageSize("w"))?;
+        let height = frame.h.or(self.h).or(image_size.map(|s| s.1)).ok_or(DatasetError::MissingImageSize("h"))?;
         if width == 0 || height == 0 {
-            return Err(format!("image size {width}x{height} is empty"));
+            return Err(DatasetError::EmptyImage { width, height });
         }
         let from_angle = frame.camera_angle_x.or(self.camera_angle_x).map(|a| width as f32 / (2.0 * (a / 2.0).tan()));
-        let fx = frame.fl_x.or(self.fl_x).or(from_angle).ok_or("the frame has neither `fl_x` nor `camera_angle_x`")?;
+        let fx = frame.fl_x.or(self.fl_x).or(from_angle).ok_or(DatasetError::MissingFocalLength)?;
         let fy = frame.fl_y.or(self.fl_y).unwrap_or(fx);
         let cx = frame.cx.or(self.cx).unwrap_or(width as f32 / 2.0);
         let cy = frame.cy.or(self.cy).unwrap_or(height as f32 / 2.0);
         let all_finite = [fx, fy, cx, cy].iter().all(|v| v.is_finite());
         if !all_finite || fx <= 0.0 || fy <= 0.0 {
-            return Err(format!("invalid intrinsics fx={fx} fy={fy} cx={cx} cy={cy}"));
+            return Err(DatasetError::InvalidIntrinsics { fx, fy, cx, cy });
         }
         Ok(Intrinsics { width, height, fx, fy, cx, cy })
     }

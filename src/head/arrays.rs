@@ -7,6 +7,7 @@
 
 use super::lbs::{NUM_JOINTS, POSE_FEATURES};
 use super::region::Region;
+use super::HeadError;
 
 /// The arrays of a head model (f32, row-major, component-major blendshapes).
 #[derive(Debug, Clone, PartialEq)]
@@ -47,18 +48,18 @@ impl ModelArrays {
     }
 
     /// Checks every array against V and F; returns a one-line description of the first problem.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), HeadError> {
         let v = self.num_vertices();
         let f = self.num_faces();
-        let expect = |name: &str, got: usize, want: usize| {
+        let expect = |name: &'static str, got: usize, want: usize| {
             if got == want {
                 Ok(())
             } else {
-                Err(format!("{name} has {got} values, expected {want}"))
+                Err(HeadError::ArrayLength { name, got, want })
             }
         };
         if v == 0 || f == 0 {
-            return Err("the model has no vertices or no faces".into());
+            return Err(HeadError::Empty);
         }
         expect("shapedirs", self.shapedirs.len(), self.n_shape * v * 3)?;
         expect("exprdirs", self.exprdirs.len(), self.n_expr * v * 3)?;
@@ -67,14 +68,14 @@ impl ModelArrays {
         expect("weights", self.weights.len(), v * NUM_JOINTS)?;
         expect("face_regions", self.face_regions.len(), f)?;
         if let Some(face) = self.faces.iter().find(|t| t.iter().any(|&i| i as usize >= v)) {
-            return Err(format!("face {face:?} indexes past the {v} vertices"));
+            return Err(HeadError::FaceIndex { face: *face, vertices: v });
         }
         let finite = self.v_template.iter().flatten().all(|x| x.is_finite())
             && [&self.shapedirs, &self.exprdirs, &self.posedirs, &self.j_regressor, &self.weights]
                 .iter()
                 .all(|a| a.iter().all(|x| x.is_finite()));
         if !finite {
-            return Err("the model arrays contain NaN or infinite values".into());
+            return Err(HeadError::NonFinite);
         }
         Ok(())
     }

@@ -17,6 +17,7 @@ use super::arrays::ModelArrays;
 use super::lbs::{NUM_JOINTS, PARENTS, POSE_FEATURES};
 use super::region::Region;
 use super::teeth;
+use super::HeadError;
 use crate::error::input_error;
 
 /// FLAME's identity-space size; the remaining `shapedirs` components are expressions.
@@ -78,7 +79,7 @@ pub fn load(path: &Path) -> anyhow::Result<ModelArrays> {
         weights,
     };
     if let Some(labels) = reader.optional_ints("face_region")? {
-        apply_region_labels(&mut arrays, &labels).map_err(|m| input_error(path, m))?;
+        apply_region_labels(&mut arrays, &labels).map_err(|e| input_error(path, e.to_string()))?;
     }
     let rings = (reader.optional_ints("lip_ring_upper")?, reader.optional_ints("lip_ring_lower")?);
     match rings {
@@ -88,7 +89,7 @@ pub fn load(path: &Path) -> anyhow::Result<ModelArrays> {
                 vals.try_into().map_err(|_| input_error(path, format!("{name} must have {} entries", teeth::RING)))
             };
             let (up, lo) = (ring(&up, "lip_ring_upper")?, ring(&lo, "lip_ring_lower")?);
-            teeth::add_teeth(&mut arrays, &up, &lo).map_err(|m| input_error(path, m))?;
+            teeth::add_teeth(&mut arrays, &up, &lo).map_err(|e| input_error(path, e.to_string()))?;
         }
         (None, None) if arrays.num_vertices() == FLAME_VERTICES => {
             eprintln!(
@@ -100,7 +101,7 @@ pub fn load(path: &Path) -> anyhow::Result<ModelArrays> {
         (None, None) => {}
         _ => return Err(input_error(path, "lip_ring_upper and lip_ring_lower must be given together")),
     }
-    arrays.validate().map_err(|m| input_error(path, m))?;
+    arrays.validate().map_err(|e| input_error(path, e.to_string()))?;
     Ok(arrays)
 }
 
@@ -219,12 +220,12 @@ fn split_components(data: &[f32], n_shape: usize, v: usize) -> (Vec<f32>, Vec<f3
 }
 
 /// Applies per-face region codes (the index into [`Region::ALL`]) written by the converter.
-fn apply_region_labels(arrays: &mut ModelArrays, labels: &[i64]) -> Result<(), String> {
+fn apply_region_labels(arrays: &mut ModelArrays, labels: &[i64]) -> Result<(), HeadError> {
     if labels.len() != arrays.num_faces() {
-        return Err(format!("face_region has {} entries for {} faces", labels.len(), arrays.num_faces()));
+        return Err(HeadError::RegionLabelCount { labels: labels.len(), faces: arrays.num_faces() });
     }
     for (r, &code) in arrays.face_regions.iter_mut().zip(labels) {
-        *r = *Region::ALL.get(code as usize).ok_or_else(|| format!("face_region code {code} is unknown"))?;
+        *r = *Region::ALL.get(code as usize).ok_or(HeadError::UnknownRegionCode(code))?;
     }
     Ok(())
 }

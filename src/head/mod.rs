@@ -11,6 +11,7 @@
 //! the GaussianAvatars teeth are added so that GA/VHAP parameter files and binding indices apply unchanged.
 
 pub mod arrays;
+mod error;
 pub mod flame;
 pub mod lbs;
 pub mod params;
@@ -24,6 +25,7 @@ use std::sync::Arc;
 use burn::prelude::*;
 
 pub use arrays::ModelArrays;
+pub use error::HeadError;
 pub use lbs::{NUM_JOINTS, PARENTS};
 pub use params::{FlameParams, HeadParams};
 pub use region::Region;
@@ -78,11 +80,11 @@ impl HeadModel {
     /// file carries the lip rings (or already has them). Errors name the file and the tensor.
     pub fn load_flame(path: &Path, device: &Device) -> anyhow::Result<Self> {
         let arrays = flame::load(path)?;
-        Self::from_arrays(arrays, device).map_err(|msg| crate::error::input_error(path, msg))
+        Self::from_arrays(arrays, device).map_err(|e| crate::error::input_error(path, e.to_string()))
     }
 
     /// Uploads host arrays to `device` after validating them.
-    pub fn from_arrays(arrays: ModelArrays, device: &Device) -> Result<Self, String> {
+    pub fn from_arrays(arrays: ModelArrays, device: &Device) -> Result<Self, HeadError> {
         arrays.validate()?;
         let v3 = arrays.num_vertices() * 3;
         let v = arrays.num_vertices();
@@ -158,7 +160,7 @@ impl HeadModel {
     }
 
     /// Batches host parameter sets for this model (see [`HeadParams::from_flame`]).
-    pub fn params_from_flame(&self, values: &[&FlameParams]) -> Result<HeadParams, String> {
+    pub fn params_from_flame(&self, values: &[&FlameParams]) -> Result<HeadParams, HeadError> {
         HeadParams::from_flame(values, self.n_shape(), self.n_expr(), self.num_vertices(), &self.device)
     }
 

@@ -6,6 +6,8 @@
 
 use burn::prelude::*;
 
+use super::HeadError;
+
 /// Parameters of one or more head poses, as tensors. Every field has a leading batch dimension that is either the
 /// batch size B or 1 (broadcast over the batch; typical for `shape` and `static_offset`).
 #[derive(Debug, Clone)]
@@ -53,9 +55,9 @@ impl HeadParams {
         n_expr: usize,
         num_vertices: usize,
         device: &Device,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, HeadError> {
         if values.is_empty() {
-            return Err("no parameter sets to batch".into());
+            return Err(HeadError::NoParameterSets);
         }
         let b = values.len();
         let rows = |get: &dyn Fn(&FlameParams) -> Vec<f32>, n: usize| {
@@ -72,7 +74,7 @@ impl HeadParams {
             match p.static_offset.len() {
                 0 => offsets.extend(std::iter::repeat_n(0.0, num_vertices * 3)),
                 n if n == num_vertices * 3 => offsets.extend_from_slice(&p.static_offset),
-                n => return Err(format!("static_offset has {} vertices but the head model has {num_vertices}", n / 3)),
+                n => return Err(HeadError::StaticOffsetVertices { got: n / 3, want: num_vertices }),
             }
         }
         Ok(Self {

@@ -10,6 +10,7 @@
 use super::arrays::ModelArrays;
 use super::lbs::{NUM_JOINTS, POSE_FEATURES};
 use super::region::Region;
+use super::HeadError;
 
 /// Vertices per lip ring / tooth row.
 pub const RING: usize = 15;
@@ -31,10 +32,10 @@ mod row {
 }
 
 /// Appends the teeth to `a` in place. `upper`/`lower` are the ordered lip-ring vertex indices.
-pub fn add_teeth(a: &mut ModelArrays, upper: &[u32; RING], lower: &[u32; RING]) -> Result<(), String> {
+pub fn add_teeth(a: &mut ModelArrays, upper: &[u32; RING], lower: &[u32; RING]) -> Result<(), HeadError> {
     let v0 = a.num_vertices();
     if let Some(i) = upper.iter().chain(lower).find(|&&i| i as usize >= v0) {
-        return Err(format!("lip ring vertex {i} is past the {v0} vertices"));
+        return Err(HeadError::LipRingVertex { index: *i, vertices: v0 });
     }
     let positions = tooth_positions(&a.v_template, upper, lower);
     let v1 = v0 + TEETH_VERTICES;

@@ -129,9 +129,9 @@ fn animate(cfg: &CaptureConfig, a: &ModelArrays) -> Vec<FlameParams> {
 /// Posed vertices and normals of the scene for every timestep (one batched forward pass on the CPU).
 fn pose_all(scene: &ModelArrays, params: &[FlameParams]) -> anyhow::Result<Vec<(Vec<Vec3>, Vec<Vec3>)>> {
     let device = Device::flex();
-    let model = HeadModel::from_arrays(scene.clone(), &device).map_err(anyhow::Error::msg)?;
+    let model = HeadModel::from_arrays(scene.clone(), &device)?;
     let refs: Vec<&FlameParams> = params.iter().collect();
-    let hp = model.params_from_flame(&refs).map_err(anyhow::Error::msg)?;
+    let hp = model.params_from_flame(&refs)?;
     let verts = model.forward(&hp);
     let v = model.num_vertices();
     let mut out = Vec::with_capacity(params.len());
