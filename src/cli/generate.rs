@@ -11,9 +11,11 @@ use anyhow::Result;
 use burn::prelude::*;
 use burn::tensor::TensorData;
 use glam::Vec3;
+use image::RgbImage;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
+use crate::avatar::plot::contact_sheet;
 use crate::device::{self, Backend};
 use crate::error::input_error;
 use crate::prior::camera::orbit_label;
@@ -112,17 +114,16 @@ pub fn run(args: Args) -> Result<()> {
         let c = label_tensor(&[orbit_label(yaw.to_radians(), args.pitch.to_radians(), pivot, radius)], &device);
         let c = gen.adapt_camera(z.clone(), c, args.psi, args.cutoff);
         let out = gen.render_planes(planes.clone(), ws.clone(), c, &opts);
-        let (rgb, size) = to_rgb8(out.image);
         let path = args.out.join(format!("seed{:04}_yaw{:03}.png", args.seed, yaw.round() as i64));
-        save_png(&path, &rgb, size, size)?;
-        views.push(rgb);
+        let view = to_rgb_image(out.image, &path)?;
+        save_png(&path, &view)?;
+        views.push(view);
         bar.inc(1);
     }
     bar.finish_and_clear();
-    let size = ((views[0].len() / 3) as f64).sqrt() as u32;
-    let sheet = contact_sheet(&views, size);
+    let sheet = contact_sheet(&views, views.len() as u32);
     let sheet_path = args.out.join(format!("seed{:04}_sheet.png", args.seed));
-    save_png(&sheet_path, &sheet, size * views.len() as u32, size)?;
+    save_png(&sheet_path, &sheet)?;
     println!("wrote {} views and {}", views.len(), sheet_path.display());
     Ok(())
 }
@@ -152,20 +153,13 @@ fn to_rgb8(image: Tensor<4>) -> (Vec<u8>, u32) {
     (rgb, w as u32)
 }
 
-fn contact_sheet(views: &[Vec<u8>], size: u32) -> Vec<u8> {
-    let (s, k) = (size as usize, views.len());
-    let mut sheet = vec![0u8; s * s * k * 3];
-    for (i, v) in views.iter().enumerate() {
-        for row in 0..s {
-            let dst = (row * s * k + i * s) * 3;
-            sheet[dst..dst + s * 3].copy_from_slice(&v[row * s * 3..(row + 1) * s * 3]);
-        }
-    }
-    sheet
+/// The rendered view as an image (see [`to_rgb8`]); `path`, where it will be written, names it in errors.
+fn to_rgb_image(image: Tensor<4>, path: &Path) -> Result<RgbImage> {
+    let (rgb, size) = to_rgb8(image);
+    RgbImage::from_raw(size, size, rgb)
+        .ok_or_else(|| anyhow::anyhow!("{}: image size does not match its data", path.display()))
 }
 
-fn save_png(path: &Path, rgb: &[u8], width: u32, height: u32) -> Result<()> {
-    let img = image::RgbImage::from_raw(width, height, rgb.to_vec())
-        .ok_or_else(|| anyhow::anyhow!("{}: image size does not match its data", path.display()))?;
-    crate::files::write_png(path, &img).map_err(|e| input_error(path, format!("{e:#}")))
+fn save_png(path: &Path, img: &RgbImage) -> Result<()> {
+    crate::files::write_png(path, img).map_err(|e| input_error(path, format!("{e:#}")))
 }
