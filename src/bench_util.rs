@@ -6,7 +6,7 @@
 
 /// The median of `v` (the upper one for an even count). Panics on an empty vector.
 pub fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(|a, b| a.total_cmp(b));
+    v.sort_by(f64::total_cmp);
     v[v.len() / 2]
 }
 

@@ -21,7 +21,7 @@ use burn::prelude::*;
 use glam::{Mat3, Quat, Vec3};
 
 fn rows(t: Tensor<2>, cols: usize) -> Vec<Vec<f32>> {
-    t.try_into_vec_as::<f32>().unwrap().chunks(cols).map(|c| c.to_vec()).collect()
+    t.try_into_vec_as::<f32>().unwrap().chunks(cols).map(<[f32]>::to_vec).collect()
 }
 
 fn table(data: &[f32], cols: usize, device: &Device) -> Tensor<2> {

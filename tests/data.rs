@@ -122,13 +122,13 @@ fn every_bad_input_is_rejected_naming_the_file() {
 
     // A path that escapes the dataset folder.
     let (msg, code) = broken(&root, Split::Val, |d| {
-        edit_json(&val_json(d), |v| v["frames"][0]["file_path"] = "../../etc/passwd".into())
+        edit_json(&val_json(d), |v| v["frames"][0]["file_path"] = "../../etc/passwd".into());
     });
     assert!(msg.contains("transforms_val.json") && msg.contains("escapes"), "{msg}");
     assert_eq!(code, 2);
     // An absolute path.
     let (msg, _) = broken(&root, Split::Val, |d| {
-        edit_json(&val_json(d), |v| v["frames"][0]["fg_mask_path"] = "/tmp/mask.png".into())
+        edit_json(&val_json(d), |v| v["frames"][0]["fg_mask_path"] = "/tmp/mask.png".into());
     });
     assert!(msg.contains("absolute"), "{msg}");
     // A missing image.
@@ -181,8 +181,8 @@ fn every_bad_input_is_rejected_naming_the_file() {
     // A singular camera.
     let (msg, _) = broken(&root, Split::Val, |d| {
         edit_json(&val_json(d), |v| {
-            v["frames"][0]["transform_matrix"] = serde_json::to_value([[0.0f32; 4]; 4]).unwrap()
-        })
+            v["frames"][0]["transform_matrix"] = serde_json::to_value([[0.0f32; 4]; 4]).unwrap();
+        });
     });
     assert!(msg.contains("transforms_val.json") && msg.contains("invertible"), "{msg}");
 }

@@ -123,8 +123,8 @@ fn hand_lbs(
         }
     }
     let parents = [usize::MAX, 0, 1, 1, 1];
-    let mut g_r = vec![Mat3::IDENTITY; 5];
-    let mut g_t = vec![Vec3::ZERO; 5];
+    let mut g_r = [Mat3::IDENTITY; 5];
+    let mut g_t = [Vec3::ZERO; 5];
     for k in 0..5 {
         if k == 0 {
             g_r[0] = rots[0];
@@ -428,7 +428,7 @@ fn flame_conversion_round_trips_on_a_synthetic_pickle() {
     let t = with_teeth.arrays();
     assert_eq!((t.num_vertices(), t.num_faces()), (40 + 120, 60 + 168));
     assert_eq!(t.face_regions.iter().filter(|r| **r == Region::Teeth).count(), 168);
-    assert_eq!(t.weights[(40 + 0) * 5 + 1], 1.0); // upper root → neck
+    assert_eq!(t.weights[40 * 5 + 1], 1.0); // upper root → neck
     assert_eq!(t.weights[(40 + 15) * 5 + 2], 1.0); // lower root → jaw
     let posed = with_teeth.forward(&with_teeth.zero_params(1));
     assert_eq!(posed.dims(), [1, 160, 3]);

@@ -467,7 +467,7 @@ fn upsample_reference(x: &[f32], h: usize, w: usize) -> Vec<f32> {
     let f = [1.0f32, 3.0, 3.0, 1.0].map(|v| v / 8.0);
     let (oh, ow) = (2 * h, 2 * w);
     let up =
-        |i: i64, n: usize| -> Option<usize> { (i >= 0 && i % 2 == 0 && (i / 2) < n as i64).then(|| (i / 2) as usize) };
+        |i: i64, n: usize| -> Option<usize> { (i >= 0 && i % 2 == 0 && (i / 2) < n as i64).then_some((i / 2) as usize) };
     let mut out = vec![0.0; oh * ow];
     for p in 0..oh {
         for q in 0..ow {
@@ -712,7 +712,7 @@ fn tiny_weights() -> Vec<(String, Vec<usize>, Vec<f32>)> {
 }
 
 fn load_err(path: &Path) -> anyhow::Error {
-    Generator::load(path, &Device::flex()).err().expect("load must fail")
+    Generator::load(path, &Device::flex()).expect_err("load must fail")
 }
 
 #[test]

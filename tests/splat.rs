@@ -381,7 +381,7 @@ fn fd_scene_exercises_early_termination() {
         let tile = (p / 32 / 16) * gw as usize + (p % 32) / 16;
         f.final_t[p] < 1e-3 && f.last[p] < f.tile_offsets[tile + 1]
     });
-    let min_t = f.final_t.iter().cloned().fold(1.0f32, f32::min);
+    let min_t = f.final_t.iter().copied().fold(1.0f32, f32::min);
     assert!(stopped, "no pixel terminated early (min transmittance {min_t})");
 }
 
@@ -392,7 +392,7 @@ fn cpu_and_wgpu_agree_on_random_scenes() {
     let Some(gpu) = wgpu() else { return };
     let cam = Camera::look_at(Vec3::new(0.0, 0.0, 0.6), Vec3::ZERO, Vec3::Y, 96, 80, 150.0, 150.0);
     let mut cloud = splat::bench::head_scene(3000, 3);
-    for s in cloud.log_scales.iter_mut() {
+    for s in &mut cloud.log_scales {
         *s += 0.5;
     }
     let opts = RenderOptions::default();

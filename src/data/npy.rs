@@ -228,7 +228,7 @@ pub fn write_npy(array: &NpyArray) -> Vec<u8> {
     let shape = match array.shape.len() {
         0 => "()".to_string(),
         1 => format!("({},)", array.shape[0]),
-        _ => format!("({})", array.shape.iter().map(|d| d.to_string()).collect::<Vec<_>>().join(", ")),
+        _ => format!("({})", array.shape.iter().map(std::string::ToString::to_string).collect::<Vec<_>>().join(", ")),
     };
     let mut header = format!("{{'descr': '{}', 'fortran_order': False, 'shape': {shape}, }}", array.descr());
     // Pad so that magic (6) + version (2) + length (2) + header + '\n' is a multiple of 64.

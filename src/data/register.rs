@@ -88,7 +88,7 @@ fn chamfer_step(model: &HeadModel, points: &[Vec3], x: &[f32], neck_base: f32, d
     p.shape = shape.clone();
     let v = model.num_vertices();
     let head = model.forward(&p).reshape([v, 3]);
-    let raw: Vec<f32> = points.iter().flat_map(|q| q.to_array()).collect();
+    let raw: Vec<f32> = points.iter().flat_map(glam::Vec3::to_array).collect();
     let scan =
         Tensor::<2>::from_data(TensorData::new(raw, [points.len(), 3]), device) * log_s.clone().exp() + trans.clone();
     let idx = |ix: Vec<i64>| Tensor::<1, Int>::from_data(TensorData::new(ix.clone(), [ix.len()]), device);

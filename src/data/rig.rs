@@ -63,7 +63,7 @@ pub fn scaled_size(scale: f32) -> (u32, u32) {
 
 /// The 16 frontal cameras.
 pub fn front_rig(scale: f32) -> Vec<Camera> {
-    (0..FRONT_CAMERAS).map(|i| front_angles(i)).map(|(a, e)| orbit_camera(a, e, scale)).collect()
+    (0..FRONT_CAMERAS).map(front_angles).map(|(a, e)| orbit_camera(a, e, scale)).collect()
 }
 
 /// The back views (elevation 5°).
@@ -81,7 +81,7 @@ mod tests {
         let c8 = rig[VALIDATION_CAMERA].center();
         assert!(c8.x.abs() < 1e-4 && c8.z > 0.9, "{c8}");
         let az: Vec<f32> = (0..FRONT_CAMERAS).map(|i| front_angles(i).0).collect();
-        let span = az.iter().cloned().fold(f32::MIN, f32::max) - az.iter().cloned().fold(f32::MAX, f32::min);
+        let span = az.iter().copied().fold(f32::MIN, f32::max) - az.iter().copied().fold(f32::MAX, f32::min);
         assert!((110.0..=130.0).contains(&span));
         assert!(back_azimuths(7).iter().all(|a| (90.0..=270.0).contains(a)));
     }

@@ -117,7 +117,7 @@ fn tooth_positions(v: &[[f32; 3]], upper: &[u32; RING], lower: &[u32; RING]) -> 
         back(&lower_root),
         back(&lower_edge),
     ];
-    rows.iter().flatten().map(|p| p.to_array()).collect()
+    rows.iter().flatten().map(glam::Vec3::to_array).collect()
 }
 
 /// The 168 tooth faces: upper jaw then lower jaw, each front, back and biting-edge strips.

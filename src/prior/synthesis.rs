@@ -104,7 +104,7 @@ impl SynthesisNetwork {
 
     /// Number of w rows consumed.
     pub fn num_ws(&self) -> usize {
-        self.blocks.iter().map(|b| b.num_conv()).sum::<usize>() + 1
+        self.blocks.iter().map(SynthesisBlock::num_conv).sum::<usize>() + 1
     }
 
     /// ws [N, ≥num_ws, w_dim] → image [N, img_channels, res, res].

@@ -48,7 +48,7 @@ pub fn launch(client: &Client, pass: WgslPass, count: CubeCount, buffers: Vec<Ha
     client.launch(
         Box::new(SourceKernel::new(pass, cube_dim)),
         count,
-        KernelArguments::new().with_buffers(buffers.into_iter().map(|h| h.binding()).collect()),
+        KernelArguments::new().with_buffers(buffers.into_iter().map(cubecl::server::Handle::binding).collect()),
     );
 }
 

@@ -102,14 +102,14 @@ impl Trainer {
             g.step = *state.steps.get(&key).ok_or_else(|| format!("missing step count of {key}"))?;
             Ok(())
         };
-        for g in self.avatar.gaussians.iter_mut() {
+        for g in &mut self.avatar.gaussians {
             restore_group("gaussians", g, n)?;
         }
         let t = self.avatar.num_timesteps();
-        for g in self.avatar.head_params.iter_mut() {
+        for g in &mut self.avatar.head_params {
             restore_group("head", g, t)?;
         }
-        for term in self.terms.iter_mut() {
+        for term in &mut self.terms {
             let prefix = format!("terms/{}", term.name());
             for p in term.parameters_mut() {
                 let rows = p.group.rows();

@@ -50,7 +50,7 @@ fn capture_scene(head: &ProceduralHead, style: Hairstyle) -> (ModelArrays, Vec<M
     let hair = hair_shell(head, style);
     let mut s = a.clone();
     s.name = format!("procedural + {} hair", style.name());
-    s.v_template.extend(hair.iter().map(|p| p.to_array()));
+    s.v_template.extend(hair.iter().map(glam::Vec3::to_array));
     let extend_rows = |data: &[f32], rows: usize, per_vertex: usize| -> Vec<f32> {
         let stride = v * per_vertex;
         let mut out = Vec::with_capacity(rows * (v + ns) * per_vertex);

@@ -29,7 +29,7 @@ pub fn make_scan_subject(cfg: &CaptureConfig, mesh: &Path, out_dir: &Path) -> an
     let samples: Vec<Vec3> = scan.positions.iter().step_by(stride).copied().collect();
     let reg = register::register(&model, &samples, 80);
     let positions: Vec<Vec3> = scan.positions.iter().map(|p| reg.apply(*p)).collect();
-    let flat: Vec<[f32; 3]> = positions.iter().map(|p| p.to_array()).collect();
+    let flat: Vec<[f32; 3]> = positions.iter().map(glam::Vec3::to_array).collect();
     let normals: Vec<Vec3> = vertex_normals(&flat, &scan.faces).into_iter().map(Vec3::from).collect();
     let params: Vec<FlameParams> = (0..cfg.timesteps)
         .map(|_| FlameParams { shape: reg.shape.clone(), ..FlameParams::zeros(model.n_shape(), model.n_expr()) })

@@ -160,7 +160,7 @@ pub fn generate() -> ProceduralHead {
         faces.extend(ef.iter().map(|f| f.map(|i| i + base)));
     }
 
-    let v_template: Vec<[f32; 3]> = positions.iter().map(|p| p.to_array()).collect();
+    let v_template: Vec<[f32; 3]> = positions.iter().map(glam::Vec3::to_array).collect();
     let normals: Vec<Vec3> = vertex_normals(&v_template, &faces).into_iter().map(Vec3::from).collect();
     let eye_of = |i: usize| eye_vertex_ranges.iter().position(|r| r.contains(&i));
 

@@ -129,7 +129,7 @@ impl Architecture {
             return Err(input_error(path, "missing tensor superresolution.block0.conv0.weight"));
         }
         let meta_sr_input = metadata_json(w, "init_kwargs")
-            .and_then(|v| v.get("sr_input_resolution").and_then(|x| x.as_u64()))
+            .and_then(|v| v.get("sr_input_resolution").and_then(serde_json::Value::as_u64))
             .map(|x| x as usize);
         let sr_input_resolution = meta_sr_input.unwrap_or_else(|| sr_blocks[0].resolution.min(128));
         let dec0 = need("decoder.net.0.weight", 2)?;
@@ -143,7 +143,7 @@ impl Architecture {
             None
         };
         let mapping_lr_mul = metadata_json(w, "init_kwargs")
-            .and_then(|v| v.pointer("/mapping_kwargs/lr_multiplier").and_then(|x| x.as_f64()))
+            .and_then(|v| v.pointer("/mapping_kwargs/lr_multiplier").and_then(serde_json::Value::as_f64))
             .unwrap_or(0.01) as f32;
         Ok(Self {
             z_dim,

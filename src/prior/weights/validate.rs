@@ -43,7 +43,7 @@ impl Architecture {
                 self.z_dim, self.w_dim, self.decoder_in, self.decoder_out
             ));
         }
-        if self.backbone.img_channels % (3 * self.decoder_in) != 0 {
+        if !self.backbone.img_channels.is_multiple_of(3 * self.decoder_in) {
             return fail(format!(
                 "backbone output channels {} are not 3 planes x {} decoder features x depth",
                 self.backbone.img_channels, self.decoder_in

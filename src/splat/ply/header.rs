@@ -133,9 +133,9 @@ pub(super) fn parse_header(path: &Path, reader: &mut impl BufRead) -> Result<Hea
                     "binary_little_endian" => Format::BinaryLe,
                     "binary_big_endian" => Format::BinaryBe,
                     other => return Err(bad(format!("unknown PLY format `{other}`"))),
-                })
+                });
             }
-            ["comment", ..] | ["obj_info", ..] | [] => {}
+            ["comment" | "obj_info", ..] | [] => {}
             ["element", name, count] => {
                 let count = count.parse().map_err(|_| bad(format!("bad element count `{count}`")))?;
                 elements.push(Element { name: name.to_string(), count, props: Vec::new() });
