@@ -65,7 +65,7 @@ pub fn write_png(path: &Path, img: &image::RgbImage) -> anyhow::Result<()> {
     write_atomically(path, &bytes)
 }
 
-/// Writes an [H,W,3] float image as an 8-bit PNG, clamping to [0,1].
+/// Writes an \[H,W,3\] float image as an 8-bit PNG, clamping to \[0,1\].
 pub fn write_float_png(path: &Path, rgb: &[f32], width: u32, height: u32) -> anyhow::Result<()> {
     let bytes: Vec<u8> = rgb.iter().map(|v| (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8).collect();
     let img = image::RgbImage::from_raw(width, height, bytes).context("image size does not match its data")?;

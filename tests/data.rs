@@ -248,7 +248,7 @@ fn a_textured_scan_becomes_a_dataset_with_a_registered_head() {
     let mesh = write_textured_obj(dir.path());
     let out = dir.path().join("scan_subject");
     let cfg = CaptureConfig { scale: 0.1, timesteps: 2, test_timesteps: 1, back_views: 2, ..CaptureConfig::default() };
-    let summary = avatarback::data::capture::make_scan_subject(&cfg, &mesh, &out).unwrap();
+    let summary = avatarback::data::capture::make_scan_subject(&cfg, &mesh, &Default::default(), &out).unwrap();
     assert_eq!(summary.val_frames, 1);
     let meta: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("capture.json")).unwrap()).unwrap();
@@ -262,7 +262,63 @@ fn a_textured_scan_becomes_a_dataset_with_a_registered_head() {
     // Bad scans are rejected naming the file.
     let bad = dir.path().join("bad.obj");
     std::fs::write(&bad, "this is not an obj\n").unwrap();
-    let err = avatarback::data::capture::make_scan_subject(&cfg, &bad, &out).unwrap_err();
+    let err = avatarback::data::capture::make_scan_subject(&cfg, &bad, &Default::default(), &out).unwrap_err();
     assert!(format!("{err:#}").contains("bad.obj"), "{err:#}");
     assert_eq!(exit_code(&err), 2);
+}
+
+/// Mean (red − blue) of the foreground pixels in the top and the bottom third of the mask's rows.
+fn red_minus_blue_top_and_bottom(img: &avatarback::data::dataset::FrameImage) -> (f32, f32) {
+    let (w, h) = (img.width as usize, img.height as usize);
+    let rows: Vec<usize> = (0..h).filter(|&y| (0..w).any(|x| img.mask[y * w + x] > 0.5)).collect();
+    let (top, bottom) = (rows[0], rows[rows.len() - 1]);
+    let third = (bottom - top) / 3;
+    let band = |y0: usize, y1: usize| {
+        let (mut sum, mut n) = (0.0f32, 0usize);
+        for y in y0..y1 {
+            for x in 0..w {
+                if img.mask[y * w + x] > 0.5 {
+                    sum += img.rgb[(y * w + x) * 3] - img.rgb[(y * w + x) * 3 + 2];
+                    n += 1;
+                }
+            }
+        }
+        sum / n.max(1) as f32
+    };
+    (band(top, top + third), band(bottom - third, bottom + 1))
+}
+
+/// A scan whose colour map is a separate image: without `--texture` it warns and renders flat; with it, the map is
+/// applied in the OBJ convention (v up: the image's top row on the top of the head); `--flip-v` turns it over.
+#[test]
+fn a_separate_colour_map_is_applied_in_either_v_convention() {
+    use avatarback::data::scan::TextureOptions;
+    let dir = tempfile::tempdir().unwrap();
+    let mesh = write_textured_obj(dir.path());
+    std::fs::write(dir.path().join("scan.mtl"), "newmtl skin\nKd 1 1 1\n").unwrap();
+    let map = dir.path().join("colour_map.png");
+    image::RgbImage::from_fn(32, 32, |_, y| if y < 16 { image::Rgb([220, 40, 40]) } else { image::Rgb([40, 40, 220]) })
+        .save(&map)
+        .unwrap();
+    let cfg = CaptureConfig { scale: 0.1, timesteps: 2, test_timesteps: 1, back_views: 1, ..CaptureConfig::default() };
+    let capture = |opts: TextureOptions, name: &str| {
+        let out = dir.path().join(name);
+        let summary = avatarback::data::capture::make_scan_subject(&cfg, &mesh, &opts, &out).unwrap();
+        let img = Dataset::load(&out, Split::Val).unwrap().image(0).unwrap();
+        (summary, red_minus_blue_top_and_bottom(&img))
+    };
+    let (flat, (ft, fb)) = capture(TextureOptions::default(), "flat");
+    assert!(flat.warnings.iter().any(|w| w.contains("scan.obj") && w.contains("--texture")), "{:?}", flat.warnings);
+    assert!(ft.abs() < 0.05 && fb.abs() < 0.05, "an untextured scan is grey: {ft} {fb}");
+    let (mapped, (top, bottom)) = capture(TextureOptions { texture: Some(map.clone()), flip_v: false }, "mapped");
+    assert!(mapped.warnings.is_empty(), "{:?}", mapped.warnings);
+    assert!(top > 0.2 && bottom < -0.2, "OBJ convention: red on top, blue below, got {top} {bottom}");
+    let (_, (top, bottom)) = capture(TextureOptions { texture: Some(map), flip_v: true }, "flipped");
+    assert!(top < -0.2 && bottom > 0.2, "flipped: blue on top, red below, got {top} {bottom}");
+    // A texture for a mesh without UVs is refused, naming the mesh.
+    let no_uv = dir.path().join("no_uv.obj");
+    std::fs::write(&no_uv, "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n").unwrap();
+    let opts = TextureOptions { texture: Some(dir.path().join("colour_map.png")), flip_v: false };
+    let err = avatarback::data::capture::make_scan_subject(&cfg, &no_uv, &opts, &dir.path().join("x")).unwrap_err();
+    assert!(format!("{err:#}").contains("no_uv.obj") && format!("{err:#}").contains("UV"), "{err:#}");
 }

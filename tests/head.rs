@@ -10,6 +10,9 @@ use avatarback::head::{procedural, vertices_to_host, HeadModel, HeadParams, Mode
 use burn::prelude::*;
 use glam::{Mat3, Vec3};
 
+/// A named head parameter: its leaf and how to replace it in a parameter set.
+type Field = (&'static str, Tensor<2>, fn(&mut HeadParams, Tensor<2>));
+
 /// Both CPU backends: flex and burn-ndarray (deprecated upstream, still selectable).
 #[allow(deprecated)]
 fn cpu_devices() -> [Device; 2] {
@@ -267,7 +270,7 @@ fn gradients_match_finite_differences_for_every_parameter_on(device: &Device) {
     let base = tiny_params(device);
     let leaf = base.clone().require_grad();
     let grads = loss(&leaf).backward();
-    let fields: [(&str, Tensor<2>, fn(&mut HeadParams, Tensor<2>)); 7] = [
+    let fields: [Field; 7] = [
         ("shape", leaf.shape.clone(), |p, t| p.shape = t),
         ("expr", leaf.expr.clone(), |p, t| p.expr = t),
         ("rotation", leaf.rotation.clone(), |p, t| p.rotation = t),

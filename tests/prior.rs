@@ -314,7 +314,7 @@ fn transposed_conv_channel_chunks_equal_one_piece() {
     // 64 output planes of 513² floats are 67 MB, over the real chunk limit: conv_up2 takes two pieces.
     let x = Tensor::<4>::random([1, 1, 256, 256], burn::tensor::Distribution::Normal(0.0, 1.0), &device);
     let w = Tensor::<4>::random([64, 1, 3, 3], burn::tensor::Distribution::Normal(0.0, 1.0), &device);
-    assert!(64 * 513 * 513 * 4 > CONV_CHUNK_BYTES);
+    const { assert!(64 * 513 * 513 * 4 > CONV_CHUNK_BYTES) };
     let whole = host(conv_up2_chunked(x.clone(), w.clone(), &filter, usize::MAX));
     assert_eq!(host(conv_up2(x.clone(), w.clone(), &filter)), whole, "real chunk limit");
     // Unequal tails: 5 channels in pieces of 2, 2, 1.
@@ -466,8 +466,9 @@ fn filter_tensor(device: &Device) -> Tensor<2> {
 fn upsample_reference(x: &[f32], h: usize, w: usize) -> Vec<f32> {
     let f = [1.0f32, 3.0, 3.0, 1.0].map(|v| v / 8.0);
     let (oh, ow) = (2 * h, 2 * w);
-    let up =
-        |i: i64, n: usize| -> Option<usize> { (i >= 0 && i % 2 == 0 && (i / 2) < n as i64).then_some((i / 2) as usize) };
+    let up = |i: i64, n: usize| -> Option<usize> {
+        (i >= 0 && i % 2 == 0 && (i / 2) < n as i64).then_some((i / 2) as usize)
+    };
     let mut out = vec![0.0; oh * ow];
     for p in 0..oh {
         for q in 0..ow {

@@ -142,10 +142,13 @@ fn gsplat_fixtures_match_on_wgpu() {
 
 /// A 32×32 test scene: anisotropic rotated splats, SH degree 3, overlaps, and a stack of opaque splats that stops
 /// compositing early.
+/// One splat of a hand-made scene: mean, quaternion (w, x, y, z), log scales, logit opacity.
+type Splat = ([f32; 3], [f32; 4], [f32; 3], f32);
+
 fn fd_scene() -> (GaussianCloud, Camera) {
     let cam = Camera::look_at(Vec3::new(0.05, -0.02, -2.0), Vec3::ZERO, Vec3::new(0.0, -1.0, 0.0), 32, 32, 40.0, 42.0);
     let mut c = GaussianCloud { sh_degree: 3, ..Default::default() };
-    let splats: [([f32; 3], [f32; 4], [f32; 3], f32); 6] = [
+    let splats: [Splat; 6] = [
         ([0.0, 0.0, 0.0], [0.9, 0.1, -0.3, 0.2], [-2.2, -1.6, -2.0], 2.0),
         ([0.25, 0.1, 0.2], [0.5, 0.6, 0.1, -0.4], [-1.7, -2.4, -1.9], 0.3),
         ([-0.2, -0.25, -0.1], [0.2, -0.3, 0.8, 0.4], [-2.0, -2.0, -1.5], 1.2),

@@ -16,28 +16,28 @@ const NORM_EPS2: f32 = 1e-20;
 /// Per-face frames of a posed mesh, `F` faces.
 #[derive(Debug, Clone)]
 pub struct FaceFrames {
-    /// Rotation matrices [F,3,3]; `rotation[f][i][j]` is component i of axis a_j.
+    /// Rotation matrices \[F,3,3\]; `rotation[f][i][j]` is component i of axis a_j.
     pub rotation: Tensor<3>,
-    /// The same rotations as unit quaternions w,x,y,z [F,4].
+    /// The same rotations as unit quaternions w,x,y,z \[F,4\].
     pub quaternion: Tensor<2>,
-    /// Face scale k_f [F].
+    /// Face scale k_f \[F\].
     pub scale: Tensor<1>,
-    /// Centroids T_f [F,3].
+    /// Centroids T_f \[F,3\].
     pub centroid: Tensor<2>,
 }
 
 /// A bound Gaussian's pose in world space, ready for the renderer's `Gaussians`.
 #[derive(Debug, Clone)]
 pub struct WorldPose {
-    /// World means [N,3].
+    /// World means \[N,3\].
     pub means: Tensor<2>,
-    /// World rotations, unit quaternions w,x,y,z [N,4].
+    /// World rotations, unit quaternions w,x,y,z \[N,4\].
     pub quats: Tensor<2>,
-    /// World log scales [N,3].
+    /// World log scales \[N,3\].
     pub log_scales: Tensor<2>,
 }
 
-/// Frames of all faces. `vertices` [V,3]; `faces` holds the vertex indices of each face, flattened [3F].
+/// Frames of all faces. `vertices` \[V,3\]; `faces` holds the vertex indices of each face, flattened \[3F\].
 pub fn face_frames(vertices: Tensor<2>, faces: Tensor<1, Int>) -> FaceFrames {
     let f = faces.dims()[0] / 3;
     let corners: Tensor<3> = select_rows(vertices, faces).reshape([f, 3, 3]);
@@ -58,7 +58,7 @@ pub fn face_frames(vertices: Tensor<2>, faces: Tensor<1, Int>) -> FaceFrames {
     FaceFrames { rotation, quaternion, scale, centroid }
 }
 
-/// World pose of Gaussians bound to `binding` (face index per Gaussian, [N]) from their local values.
+/// World pose of Gaussians bound to `binding` (face index per Gaussian, \[N\]) from their local values.
 pub fn world_pose(
     frames: &FaceFrames,
     binding: Tensor<1, Int>,
@@ -105,7 +105,7 @@ pub fn normalize(x: Tensor<2>) -> Tensor<2> {
     x / len
 }
 
-/// Row-wise cross product of [N,3] tables.
+/// Row-wise cross product of \[N,3\] tables.
 pub fn cross(a: Tensor<2>, b: Tensor<2>) -> Tensor<2> {
     let (ax, ay, az) = (col(&a, 0), col(&a, 1), col(&a, 2));
     let (bx, by, bz) = (col(&b, 0), col(&b, 1), col(&b, 2));
@@ -115,7 +115,7 @@ pub fn cross(a: Tensor<2>, b: Tensor<2>) -> Tensor<2> {
     )
 }
 
-/// Hamilton product p ⊗ q of w,x,y,z quaternions, row-wise [N,4].
+/// Hamilton product p ⊗ q of w,x,y,z quaternions, row-wise \[N,4\].
 pub fn quaternion_product(p: Tensor<2>, q: Tensor<2>) -> Tensor<2> {
     let (pw, px, py, pz) = (col(&p, 0), col(&p, 1), col(&p, 2), col(&p, 3));
     let (qw, qx, qy, qz) = (col(&q, 0), col(&q, 1), col(&q, 2), col(&q, 3));
@@ -126,7 +126,7 @@ pub fn quaternion_product(p: Tensor<2>, q: Tensor<2>) -> Tensor<2> {
     Tensor::cat(vec![w, x, y, z], 1)
 }
 
-/// Robust rotation matrix → unit quaternion (w,x,y,z) [N,4]: of Shepperd's four formulas, each row uses the one
+/// Robust rotation matrix → unit quaternion (w,x,y,z) \[N,4\]: of Shepperd's four formulas, each row uses the one
 /// with the largest pivot 1 ± r00 ± r11 ± r22, so no division by a small number happens. Differentiable.
 pub fn rotation_to_quaternion(r: Tensor<3>) -> Tensor<2> {
     let n = r.dims()[0];

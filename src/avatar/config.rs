@@ -162,8 +162,9 @@ impl FitConfig {
     }
 
     /// Parses and validates a TOML text.
-    pub fn from_toml(text: &str) -> Result<Self, String> {
-        let cfg: FitConfig = toml::from_str(text).map_err(|e| crate::error::toml_error_line(text, &e))?;
+    pub fn from_toml(text: &str) -> Result<Self, ConfigError> {
+        let cfg: FitConfig =
+            toml::from_str(text).map_err(|e| ConfigError::Syntax(crate::error::toml_error_line(text, &e)))?;
         reject_unknown_capture_keys(text)?;
         cfg.validate()?;
         Ok(cfg)
@@ -175,7 +176,7 @@ impl FitConfig {
     }
 
     /// Checks values that would make training meaningless or crash.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ConfigError> {
         let t = &self.train;
         let positive = [
             ("train.iterations", t.iterations as f64),
@@ -188,34 +189,63 @@ impl FitConfig {
         ];
         for (name, v) in positive {
             if v.is_nan() || v <= 0.0 {
-                return Err(format!("{name} must be positive"));
+                return Err(ConfigError::NotPositive(name));
             }
         }
         if t.sh_degree > 3 {
-            return Err("train.sh_degree must be at most 3".into());
+            return Err(ConfigError::OutOfRange { field: "train.sh_degree", range: "at most 3" });
         }
         if !(0.0..=1.0).contains(&t.lambda_dssim) {
-            return Err("train.lambda_dssim must be in [0, 1]".into());
+            return Err(ConfigError::OutOfRange { field: "train.lambda_dssim", range: "in [0, 1]" });
         }
         if self.stages.is_empty() {
-            return Err("stages must name at least one stage".into());
+            return Err(ConfigError::NoStages);
         }
         if self.name.is_empty() || self.name.contains(['/', '\\']) || self.name.starts_with('.') {
-            return Err(format!("name {:?} is not a plain folder name", self.name));
+            return Err(ConfigError::BadName(self.name.clone()));
         }
         Ok(())
     }
 }
 
 /// `CaptureConfig` accepts unknown keys; a typo in `[capture]` must not silently fall back to a default.
-fn reject_unknown_capture_keys(text: &str) -> Result<(), String> {
-    let table: toml::Table = toml::from_str(text).map_err(|e| crate::error::toml_error_line(text, &e))?;
+fn reject_unknown_capture_keys(text: &str) -> Result<(), ConfigError> {
+    let table: toml::Table =
+        toml::from_str(text).map_err(|e| ConfigError::Syntax(crate::error::toml_error_line(text, &e)))?;
     let Some(capture) = table.get("capture").and_then(|v| v.as_table()) else { return Ok(()) };
-    let known = toml::Table::try_from(CaptureConfig::default()).map_err(|e| e.to_string())?;
+    let known = toml::Table::try_from(CaptureConfig::default()).expect("the default capture config serialises");
     match capture.keys().find(|k| !known.contains_key(k.as_str()) && k.as_str() != "hairstyle") {
-        Some(k) => Err(format!("unknown field `{k}` in [capture]")),
+        Some(k) => Err(ConfigError::UnknownCaptureField(k.clone())),
         None => Ok(()),
     }
+}
+
+/// Why a config is rejected (one line each; the caller names the file).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConfigError {
+    /// Malformed TOML, a wrong type or an unknown field, with its line and column.
+    #[error("{0}")]
+    Syntax(String),
+    /// A `[capture]` key that `CaptureConfig` does not have.
+    #[error("unknown field `{0}` in [capture]")]
+    UnknownCaptureField(String),
+    /// A count or interval that must be positive.
+    #[error("{0} must be positive")]
+    NotPositive(&'static str),
+    /// A value outside its allowed range.
+    #[error("{field} must be {range}")]
+    OutOfRange {
+        /// The field.
+        field: &'static str,
+        /// The allowed range, in words.
+        range: &'static str,
+    },
+    /// `stages` is empty.
+    #[error("stages must name at least one stage")]
+    NoStages,
+    /// The run name cannot be a folder name.
+    #[error("name {0:?} is not a plain folder name")]
+    BadName(String),
 }
 
 #[cfg(test)]
@@ -235,8 +265,8 @@ mod tests {
     #[test]
     fn typos_are_rejected() {
         let typo = DEMO_TOML.replace("lambda_dssim", "lambda_dsim");
-        assert!(FitConfig::from_toml(&typo).unwrap_err().contains("lambda_dsim"));
+        assert!(FitConfig::from_toml(&typo).unwrap_err().to_string().contains("lambda_dsim"));
         let typo = DEMO_TOML.replace("back_views", "back_view");
-        assert!(FitConfig::from_toml(&typo).unwrap_err().contains("back_view"));
+        assert!(FitConfig::from_toml(&typo).unwrap_err().to_string().contains("back_view"));
     }
 }

@@ -43,11 +43,11 @@ pub struct DensifyInput<'a> {
     pub local_quats: &'a [f32],
     /// Local log scales [N·3].
     pub local_log_scales: &'a [f32],
-    /// Logit opacities [N].
+    /// Logit opacities \[N\].
     pub logit_opacity: &'a [f32],
-    /// Face scale k_f of each Gaussian's face on the current posed mesh [N].
+    /// Face scale k_f of each Gaussian's face on the current posed mesh \[N\].
     pub face_scale: &'a [f32],
-    /// Face index of each Gaussian [N].
+    /// Face index of each Gaussian \[N\].
     pub binding: &'a [u32],
     /// Number of faces.
     pub faces: usize,

@@ -18,7 +18,7 @@ pub fn write_point_cloud(path: &Path, avatar: &Avatar, timestep: usize) -> anyho
     write_ply(path, &cloud).with_context(|| format!("writing {}", path.display()))
 }
 
-/// The bound avatar as named tensors: `gaussians/<group>` (local values), `binding` [N] i32,
+/// The bound avatar as named tensors: `gaussians/<group>` (local values), `binding` \[N\] i32,
 /// `head/<name>` [T, ·] per-timestep parameters, `head/shape` [1, S], `head/static_offset` [1, V, 3], `faces` [F, 3].
 pub fn avatar_tensors(avatar: &Avatar) -> BTreeMap<String, HostTensor> {
     let mut t = BTreeMap::new();

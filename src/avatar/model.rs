@@ -18,15 +18,15 @@ use crate::splat::Gaussians;
 
 /// Indices of the Gaussian groups.
 pub mod group {
-    /// Local means [N,3].
+    /// Local means \[N,3\].
     pub const MEANS: usize = 0;
-    /// Local rotations, w,x,y,z [N,4].
+    /// Local rotations, w,x,y,z \[N,4\].
     pub const ROTATIONS: usize = 1;
-    /// Local log scales [N,3].
+    /// Local log scales \[N,3\].
     pub const LOG_SCALES: usize = 2;
-    /// Logit opacities [N,1].
+    /// Logit opacities \[N,1\].
     pub const OPACITY: usize = 3;
-    /// SH DC coefficients [N,3].
+    /// SH DC coefficients \[N,3\].
     pub const SH_DC: usize = 4;
     /// Higher SH coefficients, coefficient-major [N,(K−1)·3].
     pub const SH_REST: usize = 5;
@@ -39,15 +39,15 @@ pub const GAUSSIAN_GROUPS: [&str; 6] = ["means", "rotations", "log_scales", "opa
 pub mod head_group {
     /// Expression coefficients [T, n_expr].
     pub const EXPR: usize = 0;
-    /// Global rotation [T,3].
+    /// Global rotation \[T,3\].
     pub const ROTATION: usize = 1;
-    /// Neck pose [T,3].
+    /// Neck pose \[T,3\].
     pub const NECK: usize = 2;
-    /// Jaw pose [T,3].
+    /// Jaw pose \[T,3\].
     pub const JAW: usize = 3;
-    /// Eye poses [T,6].
+    /// Eye poses \[T,6\].
     pub const EYES: usize = 4;
-    /// Translation [T,3].
+    /// Translation \[T,3\].
     pub const TRANSLATION: usize = 5;
 }
 
@@ -85,6 +85,17 @@ pub struct Avatar {
     faces_flat: Tensor<1, Int>,
 }
 
+/// Why an avatar cannot be initialised.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum AvatarError {
+    /// The subject has no tracked timesteps.
+    #[error("no timesteps to fit")]
+    NoTimesteps,
+    /// The tracked parameters do not fit the head model.
+    #[error(transparent)]
+    Head(#[from] crate::head::HeadError),
+}
+
 impl Avatar {
     /// GA's initialisation: one Gaussian per face at its centroid with the face's scale and frame, opacity 0.1,
     /// SH DC uniform(0,1)/255, higher SH zero. `per_timestep[t]` are the tracked parameters of timestep t.
@@ -93,9 +104,9 @@ impl Avatar {
         per_timestep: &[FlameParams],
         sh_degree: u32,
         rng: &mut ChaCha8Rng,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, AvatarError> {
         if per_timestep.is_empty() {
-            return Err("no timesteps to fit".into());
+            return Err(AvatarError::NoTimesteps);
         }
         let device = head.device().clone();
         let faces = head.num_faces();
@@ -116,8 +127,8 @@ impl Avatar {
             Tensor::<2>::zeros([faces, rest_cols.max(1)], &device),
         ];
         let gaussians = GAUSSIAN_GROUPS.iter().zip(values).map(|(n, v)| ParamGroup::new(*n, v)).collect();
-        let all = head.params_from_flame(&per_timestep.iter().collect::<Vec<_>>()).map_err(|e| e.to_string())?;
-        let first = head.params_from_flame(&[&per_timestep[0]]).map_err(|e| e.to_string())?;
+        let all = head.params_from_flame(&per_timestep.iter().collect::<Vec<_>>())?;
+        let first = head.params_from_flame(&[&per_timestep[0]])?;
         let head_values = [all.expr, all.rotation, all.neck_pose, all.jaw_pose, all.eyes_pose, all.translation];
         let head_params = HEAD_GROUPS.iter().zip(head_values).map(|(n, v)| ParamGroup::new(*n, v)).collect();
         let faces_flat = head.faces_tensor().reshape([faces * 3]);

@@ -81,7 +81,7 @@ pub fn contact_sheet(frames: &[RgbImage], columns: u32) -> RgbImage {
     sheet
 }
 
-/// An [H,W,3] float image in [0,1] as 8-bit RGB.
+/// An \[H,W,3\] float image in \[0,1\] as 8-bit RGB.
 pub fn to_rgb8(data: &[f32], width: u32, height: u32) -> RgbImage {
     let bytes: Vec<u8> = data.iter().map(|v| (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8).collect();
     RgbImage::from_raw(width, height, bytes).unwrap_or_else(|| RgbImage::new(width, height))

@@ -28,9 +28,9 @@ pub struct StepContext<'a> {
     pub camera: &'a Camera,
     /// This iteration's render.
     pub render: &'a RenderOutput,
-    /// This iteration's ground-truth image [H,W,3].
+    /// This iteration's ground-truth image \[H,W,3\].
     pub target: &'a Tensor<3>,
-    /// Background colour [3].
+    /// Background colour \[3\].
     pub background: &'a Tensor<1>,
     /// Renderer options (active SH degree included).
     pub options: &'a RenderOptions,

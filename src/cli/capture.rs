@@ -10,6 +10,7 @@ use anyhow::Context;
 
 use crate::data::appearance::Hairstyle;
 use crate::data::capture::{make_procedural_subject, make_scan_subject, CaptureConfig};
+use crate::data::scan::TextureOptions;
 use crate::error::input_error;
 
 /// Arguments of `avatarback capture`.
@@ -46,6 +47,12 @@ pub struct Args {
     /// A textured head scan (OBJ+MTL or binary glTF) to capture instead of the procedural head.
     #[arg(long)]
     pub mesh: Option<PathBuf>,
+    /// With --mesh: the scan's base-colour image (PNG or JPEG), for scans whose colour map is a separate file.
+    #[arg(long, requires = "mesh")]
+    pub texture: Option<PathBuf>,
+    /// With --mesh: read the UVs' v axis the other way (default: v up for OBJ, v down for glTF).
+    #[arg(long, requires = "mesh")]
+    pub flip_v: bool,
 }
 
 /// Runs the capture and prints a summary.
@@ -63,7 +70,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     check_out_folder(&args.out, args.force)?;
     let tmp = temporary_sibling(&args.out)?;
     let made = match &args.mesh {
-        Some(mesh) => make_scan_subject(&cfg, mesh, &tmp),
+        Some(mesh) => {
+            let texture = TextureOptions { texture: args.texture.clone(), flip_v: args.flip_v };
+            make_scan_subject(&cfg, mesh, &texture, &tmp)
+        }
         None => make_procedural_subject(&cfg, &tmp),
     };
     let mut s = match made {
@@ -78,6 +88,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     replace_folder(&tmp, &args.out)?;
     s.out_dir = args.out.clone();
+    for w in &s.warnings {
+        eprintln!("warning: {w}");
+    }
     println!(
         "wrote {}: {}x{} px, {} timesteps, {}, {} triangles; frames train {} / val {} / test {} / back {} in {:.1} s",
         s.out_dir.display(),

@@ -45,7 +45,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         None => FitConfig::demo(),
         Some(path) => {
             let text = std::fs::read_to_string(path).map_err(|e| input_error(path, format!("cannot read: {e}")))?;
-            let config = FitConfig::from_toml(&text).map_err(|e| input_error(path, e))?;
+            let config = FitConfig::from_toml(&text).map_err(|e| input_error(path, e.to_string()))?;
             validate_stages(&config).map_err(|e| input_error(path, e.to_string()))?;
             config
         }

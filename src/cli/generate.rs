@@ -22,13 +22,18 @@ use crate::prior::camera::orbit_label;
 use crate::prior::weights::gaussian;
 use crate::prior::{Generator, NoiseMode, Sampling, SynthesisOptions};
 
+/// Values of `--noise`: how the noise inputs of the backbone and background are drawn.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum NoiseArg {
+    /// Fresh N(0, 1) noise (PanoHead's default at inference).
     Random,
+    /// The noise_const buffers stored in the weights file (reproducible).
     Const,
+    /// No noise.
     None,
 }
 
+/// Arguments of `avatarback generate`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// Generator weights: safetensors with PanoHead's state_dict names (scripts/convert_panohead.py).
@@ -85,6 +90,7 @@ fn validate(args: &Args) -> Result<()> {
     Ok(())
 }
 
+/// Runs `generate`: renders every yaw, writes one PNG per view and the contact sheet, and prints where.
 pub fn run(args: Args) -> Result<()> {
     validate(&args)?;
     let device = device::open(args.device)?;

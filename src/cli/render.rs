@@ -19,13 +19,13 @@ pub struct Args {
     /// One transforms.json frame: {"w","h","fl_x","fl_y","cx","cy","transform_matrix"} (camera-to-world, OpenGL).
     #[arg(long)]
     pub camera: PathBuf,
-    /// Output PNG (rgb clamped to [0,1]).
+    /// Output PNG (rgb clamped to \[0,1\]).
     #[arg(long)]
     pub out: PathBuf,
-    /// Also write float32 "rgb" [H,W,3] and "alpha" [H,W] to this safetensors file.
+    /// Also write float32 "rgb" \[H,W,3\] and "alpha" \[H,W\] to this safetensors file.
     #[arg(long)]
     pub raw: Option<PathBuf>,
-    /// Background colour R,G,B in [0,1]; defaults to the camera file's "background", else black.
+    /// Background colour R,G,B in \[0,1\]; defaults to the camera file's "background", else black.
     #[arg(long, value_parser = parse_rgb)]
     pub background: Option<[f32; 3]>,
     /// Maximum alpha of one splat: 0.99 (INRIA / GaussianAvatars) or 0.999 (gsplat ≤ 1.5, brush).

@@ -51,20 +51,30 @@ impl Hairstyle {
 /// Surface materials.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Material {
+    /// Skin, with mottling, blush, brows, lash lines and nostrils painted in.
     Skin,
+    /// The lip faces.
     Lips,
+    /// The mouth interior: a flat dark red with a weak highlight.
     Mouth,
+    /// An eyeball: index into `Landmarks::eye_centres` (0 = left, +x; 1 = right, −x).
     Eye(usize),
+    /// The hair shell (and curtain).
     Hair,
 }
 
 /// The colours and style of one subject (drawn from the seed).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Appearance {
+    /// The hairstyle (drawn, or the override).
     pub hairstyle: Hairstyle,
+    /// Base skin albedo, RGB in [0, 1].
     pub skin: Vec3,
+    /// Lip albedo, RGB in [0, 1] (derived from the skin tone).
     pub lips: Vec3,
+    /// Hair albedo, RGB in [0, 1] (also tints the brows).
     pub hair: Vec3,
+    /// Iris albedo, RGB in [0, 1].
     pub iris: Vec3,
     /// Offset of the noise lattice (varies the mottling per seed).
     pub noise_offset: Vec3,
@@ -310,7 +320,7 @@ fn hash3(x: i32, y: i32, z: i32) -> f32 {
     (h & 0x00ff_ffff) as f32 / 16_777_215.0
 }
 
-/// Trilinear value noise in [0,1].
+/// Trilinear value noise in \[0,1\].
 pub fn value_noise(p: Vec3) -> f32 {
     let f = p.floor();
     let t = p - f;
@@ -325,7 +335,7 @@ pub fn value_noise(p: Vec3) -> f32 {
     lerp(lerp(x00, x10, s.y), lerp(x01, x11, s.y), s.z)
 }
 
-/// Fractal value noise in [0,1].
+/// Fractal value noise in \[0,1\].
 pub fn fbm(p: Vec3, octaves: u32) -> f32 {
     let (mut sum, mut amp, mut norm, mut q) = (0.0, 0.5, 0.0, p);
     for _ in 0..octaves {

@@ -64,22 +64,24 @@ pub struct Frame {
 /// A decoded frame image, row-major.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FrameImage {
+    /// Image width in pixels.
     pub width: u32,
+    /// Image height in pixels.
     pub height: u32,
-    /// RGB in [0,1] on a white background [H·W·3].
+    /// RGB in \[0,1\] on a white background [H·W·3].
     pub rgb: Vec<f32>,
-    /// Foreground mask in [0,1] [H·W] (all ones when the dataset has none).
+    /// Foreground mask in \[0,1\] [H·W] (all ones when the dataset has none).
     pub mask: Vec<f32>,
 }
 
 impl FrameImage {
-    /// The image as a tensor [H,W,3].
+    /// The image as a tensor \[H,W,3\].
     pub fn rgb_tensor(&self, device: &Device) -> Tensor<3> {
         let shape = [self.height as usize, self.width as usize, 3];
         Tensor::from_data(TensorData::new(self.rgb.clone(), shape), device)
     }
 
-    /// The mask as a tensor [H,W].
+    /// The mask as a tensor \[H,W\].
     pub fn mask_tensor(&self, device: &Device) -> Tensor<2> {
         let shape = [self.height as usize, self.width as usize];
         Tensor::from_data(TensorData::new(self.mask.clone(), shape), device)

@@ -22,22 +22,48 @@ pub enum DatasetError {
     MissingImageSize(&'static str),
     /// A zero image width or height.
     #[error("image size {width}x{height} is empty")]
-    EmptyImage { width: u32, height: u32 },
+    EmptyImage {
+        /// The image width in pixels.
+        width: u32,
+        /// The image height in pixels.
+        height: u32,
+    },
     /// Neither a focal length nor a field of view.
     #[error("the frame has neither `fl_x` nor `camera_angle_x`")]
     MissingFocalLength,
     /// Non-finite or non-positive intrinsics.
     #[error("invalid intrinsics fx={fx} fy={fy} cx={cx} cy={cy}")]
-    InvalidIntrinsics { fx: f32, fy: f32, cx: f32, cy: f32 },
+    InvalidIntrinsics {
+        /// The horizontal focal length (pixels).
+        fx: f32,
+        /// The vertical focal length (pixels).
+        fy: f32,
+        /// The principal point x (pixels).
+        cx: f32,
+        /// The principal point y (pixels).
+        cy: f32,
+    },
     /// A parameter archive without a required key.
     #[error("key `{0}` is missing")]
     MissingKey(String),
     /// A parameter with the wrong number of values.
     #[error("key `{key}` has shape {shape:?}, expected {n} values (shape (1,{n}))")]
-    KeyLength { key: String, shape: Vec<usize>, n: usize },
+    KeyLength {
+        /// The archive key.
+        key: String,
+        /// The array's shape as stored.
+        shape: Vec<usize>,
+        /// The number of values expected.
+        n: usize,
+    },
     /// A vertex offset that is not (1, V, 3).
     #[error("key `{key}` has shape {shape:?}, expected (1, V, 3)")]
-    OffsetShape { key: String, shape: Vec<usize> },
+    OffsetShape {
+        /// The archive key.
+        key: String,
+        /// The array's shape as stored.
+        shape: Vec<usize>,
+    },
     /// Parameters with NaN or infinite values.
     #[error("the parameters contain NaN or infinite values")]
     NonFiniteParameters,

@@ -39,7 +39,12 @@ pub enum NpyError {
     FortranOrder,
     /// Fewer data bytes than the shape needs.
     #[error("array data truncated: {got} of {want} bytes")]
-    TruncatedData { got: usize, want: usize },
+    TruncatedData {
+        /// The data bytes present.
+        got: usize,
+        /// The data bytes the shape and dtype need.
+        want: usize,
+    },
     /// A big-endian dtype.
     #[error("big-endian arrays ({0}) are not supported")]
     BigEndian(String),
@@ -54,13 +59,28 @@ pub enum NpyError {
     NotZip(zip::result::ZipError),
     /// A zip member that cannot be opened.
     #[error("cannot read .npz member {index}: {error}")]
-    MemberOpen { index: usize, error: zip::result::ZipError },
+    MemberOpen {
+        /// The member's position in the archive.
+        index: usize,
+        /// The zip error.
+        error: zip::result::ZipError,
+    },
     /// A zip member that cannot be read.
     #[error("cannot read member `{name}`: {error}")]
-    MemberRead { name: String, error: std::io::Error },
+    MemberRead {
+        /// The member's file name in the archive (`<key>.npy`).
+        name: String,
+        /// The I/O error.
+        error: std::io::Error,
+    },
     /// A member that is not a valid `.npy` array.
     #[error("member `{name}`: {error}")]
-    Member { name: String, error: Box<NpyError> },
+    Member {
+        /// The member's file name in the archive (`<key>.npy`).
+        name: String,
+        /// What is wrong with its `.npy` content.
+        error: Box<NpyError>,
+    },
 }
 
 /// The element data of an array.

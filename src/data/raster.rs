@@ -29,7 +29,9 @@ pub struct Fragment {
 /// A rendered image: linear RGB composited over `background` and coverage alpha, row-major.
 #[derive(Debug, Clone)]
 pub struct RasterImage {
+    /// Image width in pixels.
     pub width: u32,
+    /// Image height in pixels.
     pub height: u32,
     /// [H·W·3]
     pub rgb: Vec<f32>,

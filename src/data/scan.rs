@@ -6,7 +6,7 @@
 //! primitive's base-colour texture). Convention: metres or any unit, +y up, facing +z; the registration in
 //! [`super::register`] finds the similarity transform into the head model's frame.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use glam::Vec3;
 
@@ -20,11 +20,14 @@ pub enum ScanError {
     UnsupportedTextureFormat(gltf::image::Format),
 }
 
-/// An RGB texture in [0,1], row 0 at the top.
+/// An RGB texture in \[0,1\], row 0 at the top.
 #[derive(Debug, Clone)]
 pub struct Texture {
+    /// Width in texels.
     pub width: u32,
+    /// Height in texels.
     pub height: u32,
+    /// Texels [H·W·3], row-major: the file's values scaled to \[0,1\] (no sRGB decoding).
     pub rgb: Vec<f32>,
 }
 
@@ -52,12 +55,15 @@ impl Texture {
 /// A textured triangle mesh.
 #[derive(Debug, Clone)]
 pub struct Scan {
+    /// Vertex positions in the file's units and frame (glTF node transforms ignored).
     pub positions: Vec<Vec3>,
+    /// Triangles as indices into `positions` (and `uvs`).
     pub faces: Vec<[u32; 3]>,
     /// Per-vertex UVs (empty when the file has none).
     pub uvs: Vec<[f32; 2]>,
     /// Whether v grows upwards (OBJ) or downwards (glTF).
     pub v_up: bool,
+    /// The base-colour texture, when the file names one.
     pub texture: Option<Texture>,
     /// Colour used without a texture.
     pub base_colour: Vec3,
@@ -80,6 +86,51 @@ impl Scan {
             _ => self.base_colour,
         }
     }
+}
+
+/// How to colour a scan whose file does not carry (or mis-orients) its colour map. Many published head scans ship
+/// the base-colour image separately from the mesh.
+///
+/// UV conventions: OBJ's v grows upwards (v = 0 is the image's bottom row), glTF's downwards (v = 0 is the top row);
+/// each format is read in its own convention, and `flip_v` swaps it for maps authored the other way.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct TextureOptions {
+    /// A base-colour image used instead of the file's own; it is the albedo as is (no base-colour factor).
+    pub texture: Option<PathBuf>,
+    /// Read the UVs' v axis the other way round.
+    pub flip_v: bool,
+}
+
+/// Applies `opts` to a loaded scan. Returns a warning when the scan has UVs but ends up without a colour map (it
+/// then renders in its flat base colour).
+pub fn apply_texture_options(scan: &mut Scan, mesh: &Path, opts: &TextureOptions) -> anyhow::Result<Option<String>> {
+    if let Some(path) = &opts.texture {
+        if scan.uvs.is_empty() {
+            return Err(input_error(mesh, "has no UV coordinates, so --texture cannot be mapped onto it"));
+        }
+        scan.texture = Some(load_texture_image(path)?);
+        scan.base_colour = Vec3::ONE;
+    }
+    if opts.flip_v {
+        scan.v_up = !scan.v_up;
+    }
+    let untextured = !scan.uvs.is_empty() && scan.texture.is_none();
+    Ok(untextured.then(|| {
+        format!(
+            "{}: the mesh has UVs but no base-colour texture; it renders in its flat base colour (pass --texture IMAGE)",
+            mesh.display()
+        )
+    }))
+}
+
+/// Reads a PNG or JPEG colour map into a [`Texture`] (values scaled to [0, 1], no sRGB decoding).
+pub fn load_texture_image(path: &Path) -> anyhow::Result<Texture> {
+    let img = image::open(path).map_err(|e| input_error(path, format!("cannot read the texture: {e}")))?.to_rgb8();
+    let (width, height) = img.dimensions();
+    if width == 0 || height == 0 {
+        return Err(input_error(path, "the texture is empty"));
+    }
+    Ok(Texture { width, height, rgb: img.as_raw().iter().map(|&v| v as f32 / 255.0).collect() })
 }
 
 /// Loads an OBJ (+MTL) or a glTF/GLB scan; errors name the file.

@@ -17,18 +17,22 @@ pub struct TransformsFile {
     /// Vertical field of view (radians).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub camera_angle_y: Option<f32>,
-    /// Shared focal lengths and principal point (pixels).
+    /// Shared horizontal focal length (pixels).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fl_x: Option<f32>,
+    /// Shared vertical focal length (pixels); defaults to `fl_x`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fl_y: Option<f32>,
+    /// Shared principal point x (pixels); defaults to w / 2.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cx: Option<f32>,
+    /// Shared principal point y (pixels); defaults to h / 2.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cy: Option<f32>,
-    /// Shared image size.
+    /// Shared image width (pixels).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub w: Option<u32>,
+    /// Shared image height (pixels).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub h: Option<u32>,
     /// All timestep indices of the file.
@@ -51,20 +55,28 @@ pub struct FrameEntry {
     pub fg_mask_path: Option<String>,
     /// Camera-to-world, OpenGL axes, four rows.
     pub transform_matrix: [[f32; 4]; 4],
+    /// Horizontal focal length (pixels); overrides the file's.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fl_x: Option<f32>,
+    /// Vertical focal length (pixels); overrides the file's.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fl_y: Option<f32>,
+    /// Principal point x (pixels); overrides the file's.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cx: Option<f32>,
+    /// Principal point y (pixels); overrides the file's.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub cy: Option<f32>,
+    /// Image width (pixels); overrides the file's.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub w: Option<u32>,
+    /// Image height (pixels); overrides the file's.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub h: Option<u32>,
+    /// Horizontal field of view (radians), used for the focal length when no `fl_x` is given.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub camera_angle_x: Option<f32>,
+    /// Vertical field of view (radians); not used to resolve the intrinsics.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub camera_angle_y: Option<f32>,
     /// Index of the timestep (re-based over the whole dataset).
@@ -89,11 +101,17 @@ pub struct FrameEntry {
 /// Resolved pinhole intrinsics of a frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Intrinsics {
+    /// Image width in pixels.
     pub width: u32,
+    /// Image height in pixels.
     pub height: u32,
+    /// Horizontal focal length in pixels.
     pub fx: f32,
+    /// Vertical focal length in pixels.
     pub fy: f32,
+    /// Principal point x in pixels.
     pub cx: f32,
+    /// Principal point y in pixels.
     pub cy: f32,
 }
 

@@ -14,25 +14,25 @@ use super::HeadError;
 pub struct ModelArrays {
     /// A short name for messages ("procedural", "flame2023 + teeth", …).
     pub name: String,
-    /// Template vertices T̄ [V][3], metres.
+    /// Template vertices T̄ \[V\]\[3\], metres.
     pub v_template: Vec<[f32; 3]>,
-    /// Triangles [F][3], counter-clockwise seen from outside.
+    /// Triangles \[F\]\[3\], counter-clockwise seen from outside.
     pub faces: Vec<[u32; 3]>,
     /// Number of identity (shape) components.
     pub n_shape: usize,
     /// Number of expression components.
     pub n_expr: usize,
-    /// Shape blendshapes [n_shape][V·3].
+    /// Shape blendshapes \[n_shape\]\[V·3\].
     pub shapedirs: Vec<f32>,
-    /// Expression blendshapes [n_expr][V·3].
+    /// Expression blendshapes \[n_expr\]\[V·3\].
     pub exprdirs: Vec<f32>,
-    /// Pose-corrective blendshapes [36][V·3].
+    /// Pose-corrective blendshapes \[36\]\[V·3\].
     pub posedirs: Vec<f32>,
-    /// Joint regressor [5][V].
+    /// Joint regressor \[5\]\[V\].
     pub j_regressor: Vec<f32>,
-    /// Skinning weights [V][5].
+    /// Skinning weights \[V\]\[5\].
     pub weights: Vec<f32>,
-    /// Region label of each face [F].
+    /// Region label of each face \[F\].
     pub face_regions: Vec<Region>,
 }
 

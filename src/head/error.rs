@@ -10,10 +10,22 @@ pub enum HeadError {
     Empty,
     /// A per-vertex or per-face array has the wrong number of values.
     #[error("{name} has {got} values, expected {want}")]
-    ArrayLength { name: &'static str, got: usize, want: usize },
+    ArrayLength {
+        /// The array's name as in the model file (`shapedirs`, `J_regressor`, …).
+        name: &'static str,
+        /// The number of values it has.
+        got: usize,
+        /// The number of values V and F call for.
+        want: usize,
+    },
     /// A triangle refers to a vertex past the end.
     #[error("face {face:?} indexes past the {vertices} vertices")]
-    FaceIndex { face: [u32; 3], vertices: usize },
+    FaceIndex {
+        /// The triangle's vertex indices.
+        face: [u32; 3],
+        /// The model's vertex count V.
+        vertices: usize,
+    },
     /// The arrays hold NaN or infinite values.
     #[error("the model arrays contain NaN or infinite values")]
     NonFinite,
@@ -22,13 +34,28 @@ pub enum HeadError {
     NoParameterSets,
     /// A static offset whose vertex count is not the model's.
     #[error("static_offset has {got} vertices but the head model has {want}")]
-    StaticOffsetVertices { got: usize, want: usize },
+    StaticOffsetVertices {
+        /// The offset's vertex count (values / 3).
+        got: usize,
+        /// The model's vertex count.
+        want: usize,
+    },
     /// A lip-ring vertex of the teeth is past the end.
     #[error("lip ring vertex {index} is past the {vertices} vertices")]
-    LipRingVertex { index: u32, vertices: usize },
+    LipRingVertex {
+        /// The offending lip-ring vertex index.
+        index: u32,
+        /// The vertex count of the mesh before the teeth are added.
+        vertices: usize,
+    },
     /// The region labels do not have one entry per face.
     #[error("face_region has {labels} entries for {faces} faces")]
-    RegionLabelCount { labels: usize, faces: usize },
+    RegionLabelCount {
+        /// The number of region labels.
+        labels: usize,
+        /// The number of faces.
+        faces: usize,
+    },
     /// A region label that is no index into [`crate::head::Region::ALL`].
     #[error("face_region code {0} is unknown")]
     UnknownRegionCode(i64),

@@ -1,8 +1,8 @@
 //! Loading a real FLAME model converted by `scripts/convert_flame.py` (safetensors).
 //!
 //! The FLAME pickles are under a non-commercial licence and need chumpy to unpickle, so the user converts their own
-//! copy once; this loader reads only the converted file. Tensors keep FLAME's pickle layout (`shapedirs` [V,3,K],
-//! `posedirs` [V,3,36], dense `J_regressor` [5,V], `weights` [V,5], `f` [F,3]) and are rearranged here into the
+//! copy once; this loader reads only the converted file. Tensors keep FLAME's pickle layout (`shapedirs` \[V,3,K\],
+//! `posedirs` \[V,3,36\], dense `J_regressor` \[5,V\], `weights` \[V,5\], `f` \[F,3\]) and are rearranged here into the
 //! component-major layout of [`ModelArrays`]. When the file carries the two 15-vertex lip rings
 //! (`lip_ring_upper`, `lip_ring_lower`), the GaussianAvatars teeth are added (5023 → 5143 vertices,
 //! 9976 → 10144 faces); a file that already has 5143 vertices (an export of GaussianAvatars' own model) is used as

@@ -14,7 +14,7 @@ pub const PARENTS: [i32; NUM_JOINTS] = [-1, 0, 1, 1, 1];
 /// Pose-corrective features: (R_k − I) of the four non-root joints, 9 values each.
 pub const POSE_FEATURES: usize = 9 * (NUM_JOINTS - 1);
 
-/// Rotation matrices from axis-angle vectors: θ [N,3] → R [N,3,3], `R = I + sin a·K + (1 − cos a)·K²` with
+/// Rotation matrices from axis-angle vectors: θ \[N,3\] → R \[N,3,3\], `R = I + sin a·K + (1 − cos a)·K²` with
 /// `a = ‖θ + 1e-8‖`, `K = [θ/a]×` (the smplx/FLAME formulation, finite and differentiable at θ = 0).
 pub fn rodrigues(theta: Tensor<2>) -> Tensor<3> {
     let [n, _] = theta.dims();
@@ -50,17 +50,17 @@ pub struct SkinningArrays {
 /// What [`lbs`] returns.
 #[derive(Debug, Clone)]
 pub struct Skinned {
-    /// Posed vertices [B,V,3] (before translation).
+    /// Posed vertices \[B,V,3\] (before translation).
     pub vertices: Tensor<3>,
-    /// Posed joint positions [B,5,3] (before translation).
+    /// Posed joint positions \[B,5,3\] (before translation).
     pub joints: Tensor<3>,
-    /// Rest-pose joint positions [B,5,3] (regressed from the shaped vertices).
+    /// Rest-pose joint positions \[B,5,3\] (regressed from the shaped vertices).
     pub rest_joints: Tensor<3>,
-    /// Per-joint world rotations [B,5,3,3] (the chained G_k rotation part).
+    /// Per-joint world rotations \[B,5,3,3\] (the chained G_k rotation part).
     pub joint_rotations: Tensor<4>,
 }
 
-/// Linear blend skinning: shaped vertices [B,V,3] and the full axis-angle pose [B,15] (root, neck, jaw, eye L,
+/// Linear blend skinning: shaped vertices \[B,V,3\] and the full axis-angle pose \[B,15\] (root, neck, jaw, eye L,
 /// eye R) → posed vertices, following docs/avatar.md §1.2 exactly.
 pub fn lbs(v_shaped: Tensor<3>, full_pose: Tensor<2>, arrays: &SkinningArrays) -> Skinned {
     let [b, v, _] = v_shaped.dims();

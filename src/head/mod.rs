@@ -62,11 +62,11 @@ pub struct HeadModel {
 /// Everything one forward pass produces.
 #[derive(Debug, Clone)]
 pub struct HeadOutput {
-    /// Posed vertices [B,V,3], translation included.
+    /// Posed vertices \[B,V,3\], translation included.
     pub vertices: Tensor<3>,
-    /// Posed joint positions [B,5,3], translation included.
+    /// Posed joint positions \[B,5,3\], translation included.
     pub joints: Tensor<3>,
-    /// Shaped rest-pose vertices (template + blendshapes + static offset) [B,V,3].
+    /// Shaped rest-pose vertices (template + blendshapes + static offset) \[B,V,3\].
     pub v_shaped: Tensor<3>,
 }
 
@@ -139,12 +139,12 @@ impl HeadModel {
         self.arrays.n_expr
     }
 
-    /// Triangles [F][3] on the host.
+    /// Triangles \[F\]\[3\] on the host.
     pub fn faces(&self) -> &[[u32; 3]] {
         &self.arrays.faces
     }
 
-    /// Triangles as an Int tensor [F,3].
+    /// Triangles as an Int tensor \[F,3\].
     pub fn faces_tensor(&self) -> Tensor<2, Int> {
         self.faces.clone()
     }
@@ -164,18 +164,18 @@ impl HeadModel {
         HeadParams::from_flame(values, self.n_shape(), self.n_expr(), self.num_vertices(), &self.device)
     }
 
-    /// Posed vertices [B,V,3].
+    /// Posed vertices \[B,V,3\].
     pub fn forward(&self, params: &HeadParams) -> Tensor<3> {
         self.forward_full(params).vertices
     }
 
-    /// Posed vertices [V,3] of a batch-of-one parameter set.
+    /// Posed vertices \[V,3\] of a batch-of-one parameter set.
     pub fn forward_single(&self, params: &HeadParams) -> Tensor<2> {
         let v = self.num_vertices();
         self.forward(params).slice(s![0..1, .., ..]).reshape([v, 3])
     }
 
-    /// Shaped rest-pose vertices [B,V,3]: `T̄ + shape·S + expr·E + static_offset` (no pose, no translation).
+    /// Shaped rest-pose vertices \[B,V,3\]: `T̄ + shape·S + expr·E + static_offset` (no pose, no translation).
     pub fn shaped(&self, params: &HeadParams) -> Tensor<3> {
         let b = params.batch_size();
         let v = self.num_vertices();
@@ -201,7 +201,7 @@ impl HeadModel {
     }
 }
 
-/// Reads a [B,V,3] (or [V,3]) vertex tensor back to the host as rows of the first batch element.
+/// Reads a \[B,V,3\] (or \[V,3\]) vertex tensor back to the host as rows of the first batch element.
 pub fn vertices_to_host(vertices: Tensor<3>) -> Vec<[f32; 3]> {
     let [_, v, _] = vertices.dims();
     let first = vertices.slice(s![0..1, .., ..]).reshape([v * 3]);

@@ -106,7 +106,7 @@ impl HeadParams {
         .unwrap_or(1)
     }
 
-    /// The 15-value pose (root, neck, jaw, eye L, eye R) per batch row [B,15].
+    /// The 15-value pose (root, neck, jaw, eye L, eye R) per batch row \[B,15\].
     pub fn full_pose(&self, batch: usize) -> Tensor<2> {
         let parts = [&self.rotation, &self.neck_pose, &self.jaw_pose, &self.eyes_pose];
         Tensor::cat(parts.iter().map(|t| expand_rows((*t).clone(), batch)).collect(), 1)

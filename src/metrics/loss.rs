@@ -1,6 +1,6 @@
 //! Differentiable image losses in burn tensor ops: L1 and D-SSIM (1 − SSIM) for the training objective.
 //!
-//! The SSIM here is the same definition as [`super::ssim`] (11-tap Gaussian window, σ 1.5, zero padding 5, per
+//! The SSIM here is the same definition as \[`super::ssim`\] (11-tap Gaussian window, σ 1.5, zero padding 5, per
 //! channel), written as two depthwise `conv2d` passes (horizontal then vertical) over the five stacked statistics
 //! x, y, x², y², xy, so one pair of convolutions serves all of them and autodiff differentiates through it. Inputs are
 //! not clamped, as in GaussianAvatars' training loss.

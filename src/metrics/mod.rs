@@ -1,6 +1,6 @@
 //! Image metrics: PSNR and SSIM as GaussianAvatars and 3DGS compute them, plus the differentiable D-SSIM training loss.
 //!
-//! The host functions ([`psnr`], [`ssim`]) score finished renders against ground truth for `metrics.json` and follow
+//! The host functions (\[`psnr`\], \[`ssim`\]) score finished renders against ground truth for `metrics.json` and follow
 //! docs/evaluation.md exactly (images clamped to [0, 1], PSNR as the mean of per-channel PSNRs or over the whole
 //! image, SSIM with the 11×11 Gaussian window of σ 1.5, zero padding, C1 = 0.01², C2 = 0.03²). The tensor functions
 //! ([`loss::ssim_tensor`], [`loss::dssim_loss`], [`loss::l1_loss`]) compute the same SSIM in burn tensor ops so the

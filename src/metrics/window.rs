@@ -10,7 +10,7 @@ pub const C1: f64 = 0.01 * 0.01;
 /// SSIM stabiliser for the variances, (0.03·L)² with data range L = 1.
 pub const C2: f64 = 0.03 * 0.03;
 
-/// The normalised 1-D window g[x] = exp(−(x − 5)²/(2σ²)) / Σ, x = 0..10.
+/// The normalised 1-D window g\[x\] = exp(−(x − 5)²/(2σ²)) / Σ, x = 0..10.
 pub fn gaussian_window() -> [f64; WINDOW_SIZE] {
     let centre = (WINDOW_SIZE / 2) as f64;
     let mut g = [0.0; WINDOW_SIZE];

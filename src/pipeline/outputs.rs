@@ -19,7 +19,7 @@ use crate::splat::RenderOptions;
 /// Scores written to `metrics.json`.
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct Metrics {
-    /// PSNR convention (GA parity: mean of per-channel PSNRs, images clamped to [0,1]).
+    /// PSNR convention (GA parity: mean of per-channel PSNRs, images clamped to \[0,1\]).
     pub psnr_mode: String,
     /// SSIM variant.
     pub ssim_variant: String,

@@ -181,14 +181,14 @@ fn prepare_run(opts: &FitOptions) -> anyhow::Result<(PathBuf, FitConfig, RunReco
         let cfg_path = dir.join("config.toml");
         let text = std::fs::read_to_string(&cfg_path)
             .map_err(|e| input_error(&cfg_path, format!("not a run folder (cannot read config.toml: {e})")))?;
-        let config = FitConfig::from_toml(&text).map_err(|e| input_error(&cfg_path, e))?;
+        let config = FitConfig::from_toml(&text).map_err(|e| input_error(&cfg_path, e.to_string()))?;
         let rec_path = dir.join("run.json");
         let rec_text = std::fs::read_to_string(&rec_path).map_err(|e| input_error(&rec_path, e.to_string()))?;
         let record: RunRecord = serde_json::from_str(&rec_text).map_err(|e| input_error(&rec_path, e.to_string()))?;
         crate::files::remove_stale_temporaries(dir);
         return Ok((dir.clone(), config, record));
     }
-    opts.config.validate().map_err(|e| input_error("config", e))?;
+    opts.config.validate().map_err(|e| input_error("config", e.to_string()))?;
     if let Some(d) = &opts.data {
         if !d.join("transforms_train.json").is_file() {
             return Err(input_error(d, "not a dataset folder (no transforms_train.json)"));

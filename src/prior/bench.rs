@@ -20,6 +20,7 @@ use super::weights::{Architecture, WeightMap};
 use crate::bench_util::{median, peak_rss_bytes};
 use crate::device::{self, Backend};
 
+/// Arguments of `avatarback bench prior`.
 #[derive(Debug, clap::Args)]
 pub struct PriorBenchArgs {
     /// Tiny-configuration weights (a reference fixture).

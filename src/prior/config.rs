@@ -46,16 +46,29 @@ pub enum Sampling {
 /// Settings of the renderer and the surrounding pipeline.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RenderSettings {
+    /// Stratified (coarse) samples per ray (PanoHead's `depth_resolution`).
     pub depth_resolution: usize,
+    /// Importance (fine) samples per ray, drawn from the coarse weights (`depth_resolution_importance`).
     pub depth_resolution_importance: usize,
+    /// Depth of the first coarse sample along each ray, in world units (`ray_start`).
     pub ray_start: f32,
+    /// Depth of the last coarse sample along each ray, in world units (`ray_end`).
     pub ray_end: f32,
+    /// Side of the cube the tri-grid spans, in world units: sample points are scaled by 2/box_warp into
+    /// [−1, 1]³ (`box_warp`).
     pub box_warp: f32,
+    /// Samples with |x| or |z| beyond (0.5 − triplane_crop)·box_warp get density −1000; 0 disables the crop
+    /// (`triplane_crop`).
     pub triplane_crop: f32,
+    /// Factor on the camera label before the mapping networks see it (`c_scale`).
     pub c_scale: f32,
+    /// Condition the mapping networks on a zero label instead of the camera (`c_gen_conditioning_zero`).
     pub c_gen_conditioning_zero: bool,
+    /// Equalised-lr multiplier of the decoder's layers (`decoder_lr_mul`).
     pub decoder_lr_mul: f32,
+    /// Antialiased bilinear resizing of the super-resolution inputs and the background (`sr_antialias`).
     pub sr_antialias: bool,
+    /// Noise of the super-resolution layers (PanoHead's `superresolution_noise_mode`, 'none' when released).
     pub sr_noise_mode: NoiseMode,
     /// Clamp of every super-resolution layer (PanoHead: 256 because its SR runs in fp16 on CUDA).
     pub sr_conv_clamp: Option<f32>,
@@ -64,9 +77,13 @@ pub struct RenderSettings {
     /// ToRGB into the very tensor it returns as `image_raw`, so the returned raw image (and every loss on it) includes
     /// that contribution. On by default to match PanoHead; off gives the un-aliased raw image.
     pub sr_inplace_alias: bool,
+    /// Composite onto white: 1 − Σw is added to the rendered features (`white_back`).
     pub white_back: bool,
+    /// Side in pixels of the ray-marched image (r of the raw image [N, 3, r, r]), before super-resolution.
     pub neural_rendering_resolution: usize,
+    /// Distance of the default orbit camera from its pivot, in world units (`avg_camera_radius`).
     pub avg_camera_radius: f32,
+    /// Point [x, y, z] the default orbit camera looks at, in world coordinates (`avg_camera_pivot`).
     pub avg_camera_pivot: [f32; 3],
 }
 

@@ -12,7 +12,9 @@ use anyhow::Result;
 /// The two-layer decoder MLP.
 #[derive(Module, Debug)]
 pub struct Decoder {
+    /// `decoder.net.0`: C → hidden (32 → 64 released), followed by softplus.
     pub fc0: EqLinear,
+    /// `decoder.net.2`: hidden → 1 + features (64 → 33 released): density first, then the colour features.
     pub fc1: EqLinear,
 }
 

@@ -25,15 +25,25 @@ use super::weights::{Architecture, WeightMap};
 /// The generator.
 #[derive(Module, Debug)]
 pub struct Generator {
+    /// z, c → ws (`backbone.mapping`).
     pub mapping: Mapping,
+    /// Camera self-adaptation z, c → δc (`t_mapping`), when the file has one.
     pub t_mapping: Option<Mapping>,
+    /// ws → tri-grid [N, 3·C·D, H, W] (`backbone.synthesis`).
     pub backbone: SynthesisNetwork,
+    /// ws → background feature image (`bcg_synthesis`), when the file has one.
     pub background: Option<SynthesisNetwork>,
+    /// Mean tri-grid feature → density and colour features (`decoder`).
     pub decoder: Decoder,
+    /// Rendered features + last w → raw RGB (`torgb`); without it the raw image is the first three feature
+    /// channels.
     pub torgb: Option<ToRgb>,
+    /// Raw image and features, styled by the last w → the super-resolved image (`superresolution`).
     pub superres: SuperResolution,
+    /// The sizes read from the weights file.
     #[module(skip)]
     pub arch: Architecture,
+    /// Rendering and sampling settings from the file's metadata (PanoHead's defaults otherwise).
     #[module(skip)]
     pub settings: RenderSettings,
 }
@@ -43,6 +53,7 @@ pub struct Generator {
 pub struct SynthesisOptions {
     /// Noise of the backbone and background (the SR uses the settings' `sr_noise_mode`).
     pub noise: NoiseMode,
+    /// Jittered (PanoHead at inference) or fixed ray samples.
     pub sampling: Sampling,
     /// Neural rendering resolution; `None` = the file's setting.
     pub neural_rendering_resolution: Option<usize>,

@@ -1,5 +1,5 @@
 //! StyleGAN2's building blocks: equalised-learning-rate linear layers, modulated convolution with demodulation,
-//! noise inputs, ToRGB, and the [1,3,3,1] FIR resampling used for up-sampling.
+//! noise inputs, ToRGB, and the \[1,3,3,1\] FIR resampling used for up-sampling.
 //!
 //! Weights are kept exactly as PanoHead stores them (PyTorch [out, in] layout, without the equalised-lr gains); the
 //! gains are applied at run time, so a loaded `state_dict` and the optimised parameters stay interchangeable.
@@ -24,7 +24,9 @@ const SQRT_2: f32 = std::f32::consts::SQRT_2;
 
 /// Builds tensors on one device from a [`WeightMap`], under a name prefix.
 pub struct Loader<'a> {
+    /// The parsed weights file.
     pub weights: &'a WeightMap,
+    /// Where the tensors are created.
     pub device: &'a Device,
 }
 
@@ -49,15 +51,20 @@ impl<'a> Loader<'a> {
 /// StyleGAN2's `FullyConnectedLayer`: y = act(x·(W·lr_mul/√in)ᵀ + b·lr_mul), act = linear or lrelu(0.2)·√2.
 #[derive(Module, Debug)]
 pub struct EqLinear {
+    /// Weight [out, in] as stored, without the gain.
     pub weight: Param<Tensor<2>>,
+    /// Bias, one per output, as stored, without the gain.
     pub bias: Param<Tensor<1>>,
+    /// Run-time gain of the weight: lr_mul/√in.
     pub weight_gain: f32,
+    /// Run-time gain of the bias: lr_mul.
     pub bias_gain: f32,
+    /// Whether the output goes through lrelu(0.2)·√2 (otherwise linear).
     pub lrelu: bool,
 }
 
 impl EqLinear {
-    /// Loads `{prefix}.weight` [out, in] and `{prefix}.bias` [out].
+    /// Loads `{prefix}.weight` [out, in] and `{prefix}.bias` \[out\].
     pub fn load(l: &Loader, prefix: &str, lr_mul: f32, lrelu: bool) -> Result<Self> {
         let weight = l.param::<2>(&format!("{prefix}.weight"))?;
         let fan_in = weight.val().dims()[1];
@@ -87,13 +94,21 @@ impl EqLinear {
 /// lrelu·√2 and an optional clamp.
 #[derive(Module, Debug)]
 pub struct SynthesisLayer {
+    /// w [N, w_dim] → styles [N, C_in].
     pub affine: EqLinear,
+    /// Convolution weight [C_out, C_in, 3, 3] as stored (demodulation normalises it, so no gain).
     pub weight: Param<Tensor<4>>,
+    /// Bias, one per output channel, added after the noise.
     pub bias: Param<Tensor<1>>,
+    /// Scale of the noise input (a single value).
     pub noise_strength: Param<Tensor<1>>,
+    /// Fixed noise image [H, W] at the output resolution, used with [`NoiseMode::Const`] (buffer).
     pub noise_const: Tensor<2>,
+    /// 4×4 FIR filter of the ×2 up-sampling (buffer).
     pub resample_filter: Tensor<2>,
+    /// Whether the convolution up-samples ×2.
     pub up: bool,
+    /// Clamp of the output to ±value, if any (StyleGAN2's `conv_clamp`).
     pub conv_clamp: Option<f32>,
 }
 
@@ -142,10 +157,15 @@ impl SynthesisLayer {
 /// StyleGAN2's `ToRGBLayer`: 1×1 modulated convolution without demodulation, bias, optional clamp.
 #[derive(Module, Debug)]
 pub struct ToRgb {
+    /// w [N, w_dim] → styles [N, C_in].
     pub affine: EqLinear,
+    /// Convolution weight [C_out, C_in, 1, 1] as stored, without the gain.
     pub weight: Param<Tensor<4>>,
+    /// Bias, one per output channel.
     pub bias: Param<Tensor<1>>,
+    /// Run-time gain, applied to the styles: 1/√(C_in·k_h·k_w).
     pub weight_gain: f32,
+    /// Clamp of the output to ±value, if any.
     pub conv_clamp: Option<f32>,
 }
 
@@ -172,14 +192,14 @@ impl ToRgb {
     }
 }
 
-/// d[n,o] = 1/√(Σ_{i,k} (W[o,i,k]·s[n,i])² + 1e-8), computed as (s²)·(Σ_k W²)ᵀ.
+/// d\[n,o\] = 1/√(Σ_{i,k} (W\[o,i,k\]·s\[n,i\])² + 1e-8), computed as (s²)·(Σ_k W²)ᵀ.
 pub fn demodulation_coefficients(weight: &Tensor<4>, styles: &Tensor<2>) -> Tensor<2> {
     let [o, i, _, _] = weight.dims();
     let wsq = weight.clone().square().sum_dims(&[2, 3]).reshape([o, i]);
     styles.clone().square().matmul(wsq.transpose()).add_scalar(1e-8).sqrt().recip()
 }
 
-/// x·s broadcast over the spatial dimensions: x [N,C,H,W], s [N,C].
+/// x·s broadcast over the spatial dimensions: x \[N,C,H,W\], s \[N,C\].
 pub fn modulate_inputs(x: Tensor<4>, styles: &Tensor<2>) -> Tensor<4> {
     let [n, c] = styles.dims();
     x * styles.clone().reshape([n, c, 1, 1])

@@ -14,9 +14,13 @@ use anyhow::Result;
 /// A mapping network with an optional camera embedding.
 #[derive(Module, Debug)]
 pub struct Mapping {
+    /// Camera-label embedding c [N, c_dim] → [N, embed_features] (`embed`); absent without conditioning.
     pub embed: Option<EqLinear>,
+    /// The MLP layers `fc0`, `fc1`, …
     pub fcs: Vec<EqLinear>,
+    /// Tracked average w (w_dim values), the centre of the truncation (buffer).
     pub w_avg: Tensor<1>,
+    /// Number of rows w is broadcast to.
     pub num_ws: usize,
 }
 

@@ -13,8 +13,11 @@ use burn::tensor::Gradients;
 /// Adam state for a set of parameters (keyed by parameter id) and free tensors (keyed by a name).
 #[derive(Debug)]
 pub struct Adam {
+    /// Decay of the first-moment estimate m.
     pub beta1: f32,
+    /// Decay of the second-moment estimate v.
     pub beta2: f32,
+    /// Added to √v̂ in the denominator.
     pub eps: f32,
     step: i32,
     moments: HashMap<String, (Tensor<1>, Tensor<1>)>,

@@ -37,7 +37,9 @@ pub struct RenderOutput {
 /// Ray origins and unit directions of one camera, row-major pixels.
 #[derive(Debug, Clone)]
 pub struct Rays {
+    /// Ray origins (the camera centre for every pixel), world coordinates.
     pub origins: Vec<[f32; 3]>,
+    /// Unit ray directions, world coordinates.
     pub dirs: Vec<[f32; 3]>,
 }
 
@@ -147,8 +149,11 @@ pub fn sample_pdf(bins: &[f32], weights: &[f32], u: &[f32]) -> Vec<f32> {
 
 /// The renderer settings plus the geometry of one batch.
 pub struct RenderJob<'a> {
+    /// Sample counts, depth range, box and crop.
     pub settings: &'a RenderSettings,
+    /// Jittered or fixed sample depths.
     pub sampling: Sampling,
+    /// Rays per image side: resolution² rays per camera.
     pub resolution: usize,
 }
 

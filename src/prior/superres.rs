@@ -30,8 +30,11 @@ pub struct SrOutput {
 /// The super-resolution network.
 #[derive(Module, Debug)]
 pub struct SuperResolution {
+    /// The blocks `superresolution.block0`, `block1`, …, in order.
     pub blocks: Vec<SynthesisBlock>,
+    /// Side the raw image and the features are resized to before block 0.
     pub input_resolution: usize,
+    /// Whether that resize is antialiased.
     pub antialias: bool,
 }
 

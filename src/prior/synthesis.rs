@@ -17,10 +17,15 @@ use anyhow::Result;
 /// One synthesis block: optional constant input, conv0 (absent in block 4), conv1, ToRGB.
 #[derive(Module, Debug)]
 pub struct SynthesisBlock {
+    /// Learned input [C, 4, 4] of the constant block 4 (`const`); `None` in every other block.
     pub constant: Option<Param<Tensor<3>>>,
+    /// First convolution, up-sampling ×2 when `up`; absent in the constant block.
     pub conv0: Option<SynthesisLayer>,
+    /// Second convolution, at the block's resolution.
     pub conv1: SynthesisLayer,
+    /// Features → the block's contribution to the running image.
     pub torgb: ToRgb,
+    /// 4×4 FIR filter that up-samples the running image (buffer).
     pub resample_filter: Tensor<2>,
     /// Whether the block doubles the resolution (conv0 and the image path).
     pub up: bool,
@@ -87,6 +92,7 @@ impl SynthesisBlock {
 /// A full synthesis network (blocks 4 … resolution).
 #[derive(Module, Debug)]
 pub struct SynthesisNetwork {
+    /// Blocks from 4² up to the output resolution, in order.
     pub blocks: Vec<SynthesisBlock>,
 }
 

@@ -24,6 +24,7 @@ use rayon::prelude::*;
 /// The three projections (grid order W, H, D) as indices into (x, y, z).
 pub const PLANE_AXES: [[usize; 3]; 3] = [[0, 1, 2], [0, 2, 1], [1, 2, 0]];
 
+/// The tri-grid op each backend implements: host code for flex and ndarray, WGSL for wgpu, and an autodiff arm.
 #[allow(deprecated)]
 #[backend_extension(Cube, Flex, NdArray, Autodiff)]
 pub trait TrigridOps: burn::backend::Backend {
@@ -45,11 +46,17 @@ pub fn trigrid_sample(planes: Tensor<5>, coords: Tensor<3>) -> Tensor<3> {
 /// Volume and point sizes of one call.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct GridDims {
+    /// Batch size N (the planes hold N·3 volumes).
     pub n: usize,
+    /// Features per plane C.
     pub c: usize,
+    /// Depth D of each plane volume.
     pub d: usize,
+    /// Height H of each plane volume.
     pub h: usize,
+    /// Width W of each plane volume.
     pub w: usize,
+    /// Points per batch entry M.
     pub m: usize,
 }
 

@@ -25,13 +25,21 @@ wgsl_uniform! {
     /// Sizes of one call (`struct TrigridInfo` in prior_trigrid_common.wgsl): planes [n·3, c, d, h, w], coords
     /// [n, m, 3].
     pub struct TrigridInfo {
+        /// Batch size.
         pub n: u32,
+        /// Features per plane.
         pub c: u32,
+        /// Depth of each plane volume.
         pub d: u32,
+        /// Height of each plane volume.
         pub h: u32,
+        /// Width of each plane volume.
         pub w: u32,
+        /// Points per batch entry.
         pub m: u32,
+        /// Unused; pads the struct to 32 bytes.
         pub pad0: u32,
+        /// Unused; pads the struct to 32 bytes.
         pub pad1: u32,
     }
 }

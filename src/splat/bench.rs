@@ -78,12 +78,19 @@ pub fn evaluations(cloud: &GaussianCloud, camera: &Camera, options: &RenderOptio
 /// Timings of one case, in milliseconds (median of the runs).
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct BenchResult {
+    /// Number of Gaussians in the scene.
     pub gaussians: usize,
+    /// Name of the device the case ran on.
     pub device: String,
+    /// Median forward time.
     pub forward_ms: f64,
+    /// Median forward plus backward time.
     pub forward_backward_ms: f64,
+    /// Peak resident memory of the process during the case (VmHWM, Linux; 0 where unavailable), in MB (10⁶ bytes).
     pub peak_rss_mb: f64,
+    /// Gaussian-pixel evaluations of one forward (see [`evaluations`]).
     pub evaluations: u64,
+    /// Gaussian-pixel evaluations per second of the median forward.
     pub evaluations_per_s: f64,
 }
 

@@ -9,11 +9,17 @@ use glam::{Mat3, Mat4, Vec3, Vec4};
 /// A pinhole camera: image size, pixel intrinsics and the world-to-camera transform in OpenCV axes.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Camera {
+    /// Image width in pixels.
     pub width: u32,
+    /// Image height in pixels.
     pub height: u32,
+    /// Horizontal focal length in pixels.
     pub fx: f32,
+    /// Vertical focal length in pixels.
     pub fy: f32,
+    /// Principal point x in pixels (pixel centres at col + 0.5).
     pub cx: f32,
+    /// Principal point y in pixels (pixel centres at row + 0.5).
     pub cy: f32,
     /// World to camera, OpenCV axes; the last row is (0, 0, 0, 1).
     pub world_to_camera: Mat4,
@@ -85,12 +91,19 @@ impl Camera {
 /// OpenGL axes. Extra keys (file paths, indices) are ignored here.
 #[derive(Debug, Clone, serde::Deserialize, serde::Serialize)]
 pub struct FrameCamera {
+    /// Image width in pixels.
     pub w: u32,
+    /// Image height in pixels.
     pub h: u32,
+    /// Horizontal focal length in pixels.
     pub fl_x: f32,
+    /// Vertical focal length in pixels.
     pub fl_y: f32,
+    /// Principal point x in pixels.
     pub cx: f32,
+    /// Principal point y in pixels.
     pub cy: f32,
+    /// Camera-to-world matrix in OpenGL axes, row-major (`transform_matrix[row][col]`) as in the file.
     pub transform_matrix: [[f32; 4]; 4],
 }
 

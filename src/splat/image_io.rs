@@ -1,4 +1,4 @@
-//! Writing rendered images: PNG (clamped to [0,1], 8-bit sRGB-agnostic) and raw float32 safetensors.
+//! Writing rendered images: PNG (clamped to \[0,1\], 8-bit sRGB-agnostic) and raw float32 safetensors.
 //!
 //! Both are written to a temporary file and renamed, so an interrupted run never leaves a corrupted output.
 

@@ -29,15 +29,15 @@ pub const TILE: u32 = 16;
 /// A set of 3D Gaussians in the stored (pre-activation) parametrisation.
 #[derive(Debug, Clone)]
 pub struct Gaussians {
-    /// World positions [N,3].
+    /// World positions \[N,3\].
     pub means: Tensor<2>,
-    /// Rotations as unnormalised quaternions w,x,y,z [N,4].
+    /// Rotations as unnormalised quaternions w,x,y,z \[N,4\].
     pub quats: Tensor<2>,
-    /// Log scales [N,3].
+    /// Log scales \[N,3\].
     pub log_scales: Tensor<2>,
-    /// Logit opacities [N].
+    /// Logit opacities \[N\].
     pub logit_opacities: Tensor<1>,
-    /// SH coefficients [N,K,3], K = (degree+1)², coefficient-major.
+    /// SH coefficients \[N,K,3\], K = (degree+1)², coefficient-major.
     pub sh: Tensor<3>,
 }
 
@@ -67,13 +67,13 @@ impl Gaussians {
 /// What one render returns. All images are row-major, `H` rows by `W` columns.
 #[derive(Debug, Clone)]
 pub struct RenderOutput {
-    /// Colour composited over the background [H,W,3] (not clamped).
+    /// Colour composited over the background \[H,W,3\] (not clamped).
     pub rgb: Tensor<3>,
-    /// Accumulated opacity 1 − T_final [H,W].
+    /// Accumulated opacity 1 − T_final \[H,W\].
     pub alpha: Tensor<2>,
-    /// Alpha-weighted camera depth Σ wᵢ zᵢ [H,W]; divide by `alpha` for the expected depth.
+    /// Alpha-weighted camera depth Σ wᵢ zᵢ \[H,W\]; divide by `alpha` for the expected depth.
     pub depth: Tensor<2>,
-    /// Per-Gaussian screen radius in pixels (INRIA's 3σ rule); 0 for culled Gaussians [N]. Not differentiable.
+    /// Per-Gaussian screen radius in pixels (INRIA's 3σ rule); 0 for culled Gaussians \[N\]. Not differentiable.
     pub radii: Tensor<1>,
 }
 
@@ -84,15 +84,15 @@ impl RenderOutput {
         self.depth.clone() / a.clamp_min(1e-6)
     }
 
-    /// Which Gaussians were rendered (radius > 0) [N].
+    /// Which Gaussians were rendered (radius > 0) \[N\].
     pub fn visible(&self) -> Tensor<1, Bool> {
         self.radii.clone().greater_elem(0.0)
     }
 }
 
-/// Renders `gaussians` from `camera` over `background` ([3] rgb).
+/// Renders `gaussians` from `camera` over `background` (\[3\] rgb).
 ///
-/// `grad_probe`, when given, must be an [N] tensor (zeros, usually `require_grad`): after `backward`, its gradient
+/// `grad_probe`, when given, must be an \[N\] tensor (zeros, usually `require_grad`): after `backward`, its gradient
 /// holds each Gaussian's screen-space mean-gradient norm ‖∂L/∂μ₂‖ in NDC units, the densification statistic of
 /// GaussianAvatars. Its value does not affect the render.
 pub fn render(

@@ -37,7 +37,9 @@ pub enum RadiusRule {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum StopRule {
+    /// Stop when T_next < 1e-4 (INRIA, GaussianAvatars).
     Less,
+    /// Stop when T_next ≤ 1e-4 (gsplat).
     LessEqual,
 }
 
@@ -98,7 +100,9 @@ impl RenderOptions {
 /// Everything about one render that is not a tensor: camera, options and the SH layout.
 #[derive(Debug, Clone, Copy)]
 pub struct RenderSetup {
+    /// The camera rendered from (OpenCV axes, pixel intrinsics).
     pub camera: Camera,
+    /// The renderer options.
     pub options: RenderOptions,
     /// Number of SH coefficients per channel in the input tensor (K).
     pub sh_coeffs: usize,
@@ -122,13 +126,19 @@ impl RenderSetup {
 /// The op's tensor inputs, in the stored parametrisation.
 #[derive(ExtensionType, Debug)]
 pub struct SplatInputs<B: burn::backend::Backend> {
+    /// \[N,3\] world positions.
     pub means: FloatTensor<B>,
+    /// \[N,4\] unnormalised quaternions w, x, y, z.
     pub quats: FloatTensor<B>,
+    /// \[N,3\] log scales.
     pub log_scales: FloatTensor<B>,
+    /// \[N\] logit opacities.
     pub opacities: FloatTensor<B>,
+    /// \[N,K,3\] SH coefficients, coefficient-major.
     pub sh: FloatTensor<B>,
+    /// \[3\] background colour.
     pub background: FloatTensor<B>,
-    /// Zero-valued [N] input whose gradient receives the screen-space mean-gradient norm.
+    /// Zero-valued \[N\] input whose gradient receives the screen-space mean-gradient norm.
     pub probe: FloatTensor<B>,
 }
 
@@ -149,19 +159,19 @@ impl<B: burn::backend::Backend> Clone for SplatInputs<B> {
 /// Forward results: the image, the radii, and the buffers the backward replays.
 #[derive(ExtensionType, Debug)]
 pub struct SplatState<B: burn::backend::Backend> {
-    /// [H,W,5]: r, g, b, alpha, accumulated depth.
+    /// \[H,W,5\]: r, g, b, alpha, accumulated depth.
     pub image: FloatTensor<B>,
-    /// [N] pixel radius (0 = culled).
+    /// \[N\] pixel radius (0 = culled).
     pub radii: FloatTensor<B>,
-    /// [N, PROJ_STRIDE] projected splats (see `math::ProjectedSplat`).
+    /// [N, PROJ_STRIDE] projected splats (see `math::Projected`).
     pub projected: FloatTensor<B>,
-    /// [M] splat index of each intersection, sorted by (tile, depth).
+    /// \[M\] splat index of each intersection, sorted by (tile, depth).
     pub isect_ids: IntTensor<B>,
     /// [tiles + 1] start of each tile's range in `isect_ids`.
     pub tile_offsets: IntTensor<B>,
     /// [H·W] final transmittance.
     pub final_t: FloatTensor<B>,
-    /// [H·W] one past the position (in the tile's range) of the last composited splat.
+    /// [H·W] one past the (absolute) index into `isect_ids` of each pixel's last composited splat.
     pub last: IntTensor<B>,
 }
 
@@ -182,12 +192,19 @@ impl<B: burn::backend::Backend> Clone for SplatState<B> {
 /// Gradients of the op's inputs, shaped like them.
 #[derive(ExtensionType, Debug)]
 pub struct SplatGrads<B: burn::backend::Backend> {
+    /// \[N,3\] gradient of the means.
     pub means: FloatTensor<B>,
+    /// \[N,4\] gradient of the unnormalised quaternions.
     pub quats: FloatTensor<B>,
+    /// \[N,3\] gradient of the log scales.
     pub log_scales: FloatTensor<B>,
+    /// \[N\] gradient of the logit opacities.
     pub opacities: FloatTensor<B>,
+    /// \[N,K,3\] gradient of the SH coefficients.
     pub sh: FloatTensor<B>,
+    /// \[3\] gradient of the background colour.
     pub background: FloatTensor<B>,
+    /// \[N\] screen-space mean-gradient norm ‖∂L/∂μ₂‖ in NDC units (the densification statistic), not a true gradient.
     pub probe: FloatTensor<B>,
 }
 
@@ -197,7 +214,7 @@ pub trait SplatOps: burn::backend::Backend {
     /// Rasterises the splats; the state holds the image and what the backward needs.
     fn splat_forward(#[extension_type] inputs: SplatInputs<Self>, setup: RenderSetup) -> SplatState<Self>;
 
-    /// Gradients of all inputs from the gradient of the image [H,W,5].
+    /// Gradients of all inputs from the gradient of the image \[H,W,5\].
     fn splat_backward(
         #[extension_type] inputs: SplatInputs<Self>,
         #[extension_type] state: SplatState<Self>,
@@ -351,7 +368,7 @@ impl<B: SplatOps, C: CheckpointStrategy> SplatOps for Autodiff<B, C> {
     }
 }
 
-/// Runs the forward op on tensors; returns the image [H,W,5] and the radii [N].
+/// Runs the forward op on tensors; returns the image \[H,W,5\] and the radii \[N\].
 pub fn render_op(g: &Gaussians, background: Tensor<1>, probe: Tensor<1>, setup: RenderSetup) -> (Tensor<3>, Tensor<1>) {
     let inputs = SplatInputs::<Dispatch> {
         means: g.means.clone().into_dispatch(),

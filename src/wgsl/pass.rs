@@ -12,8 +12,11 @@ pub const WG: u32 = 256;
 /// One WGSL pass: its name (for the kernel cache), full source and workgroup shape.
 #[derive(Debug, Clone)]
 pub struct WgslPass {
+    /// Identifies the pass in the kernel cache, together with the workgroup shape.
     pub name: &'static str,
+    /// Complete WGSL source: the prelude files, then the pass's own file.
     pub source: String,
+    /// Workgroup shape.
     pub cube_dim: CubeDim,
 }
 

@@ -8,8 +8,8 @@
 //! no step). All randomness comes from one seeded ChaCha8 stream that is saved in checkpoints, so a resumed run
 //! replays the uninterrupted one bit for bit on a deterministic backend.
 //!
-//! The loop is split along its data flow: [`step`] is one iteration (losses, backward, Adam), [`refine`] is
-//! adaptive density control and the opacity reset, [`state`] is the checkpoint round trip and [`report`] holds
+//! The loop is split along its data flow: \[`step`\] is one iteration (losses, backward, Adam), \[`refine`\] is
+//! adaptive density control and the opacity reset, \[`state`\] is the checkpoint round trip and [`report`] holds
 //! what an iteration reports and the curve points.
 
 mod refine;
@@ -71,7 +71,7 @@ pub struct View {
     pub camera: Camera,
     /// Timestep index into the avatar's head parameters.
     pub timestep: usize,
-    /// Ground truth [H,W,3] in [0,1], composited over the run's background, on the training device.
+    /// Ground truth \[H,W,3\] in \[0,1\], composited over the run's background, on the training device.
     pub image: Tensor<3>,
     /// Name for logs (the image path).
     pub name: String,

@@ -77,17 +77,28 @@ impl CaptureConfig {
 /// What a capture produced.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct CaptureSummary {
+    /// The directory the capture was written to.
     pub out_dir: PathBuf,
+    /// Image width in pixels.
     pub width: u32,
+    /// Image height in pixels.
     pub height: u32,
+    /// Number of timesteps (training + held-out).
     pub timesteps: usize,
+    /// Frames in `transforms_train.json`: front cameras except the validation camera, training timesteps.
     pub train_frames: usize,
+    /// Frames in `transforms_val.json`: the validation camera on the training timesteps.
     pub val_frames: usize,
+    /// Frames in `transforms_test.json`: every front camera on the held-out timesteps.
     pub test_frames: usize,
+    /// Frames in `transforms_back.json`: the back views on every timestep.
     pub back_frames: usize,
     /// The hairstyle (procedural subjects).
     pub hairstyle: Option<Hairstyle>,
     /// Triangles rendered per view (head, eyes and hair shell).
     pub triangles: usize,
+    /// Wall-clock time of the whole capture, in seconds.
     pub seconds: f64,
+    /// Things the user should know (e.g. a scan with UVs but no colour map).
+    pub warnings: Vec<String>,
 }

@@ -10,7 +10,7 @@ use glam::Vec3;
 use super::config::{CaptureConfig, CaptureSummary};
 use super::jobs::Job;
 use super::write::{write_subject, Subject};
-use crate::data::scan::{load_scan, Scan};
+use crate::data::scan::{apply_texture_options, load_scan, Scan, TextureOptions};
 use crate::data::{raster, register};
 use crate::head::arrays::vertex_normals;
 use crate::head::{FlameParams, HeadModel};
@@ -19,10 +19,16 @@ use crate::splat::Camera;
 /// Captures a textured head scan (OBJ + MTL or binary glTF; +y up, facing +z): the procedural head model is
 /// registered to it (similarity + shape, chamfer fit), the scan is mapped into the model's frame and rendered,
 /// static, at every timestep from the same rig; the FLAME parameters carry the fitted shape.
-pub fn make_scan_subject(cfg: &CaptureConfig, mesh: &Path, out_dir: &Path) -> anyhow::Result<CaptureSummary> {
+pub fn make_scan_subject(
+    cfg: &CaptureConfig,
+    mesh: &Path,
+    texture: &TextureOptions,
+    out_dir: &Path,
+) -> anyhow::Result<CaptureSummary> {
     cfg.validate()?;
     let start = Instant::now();
-    let scan = load_scan(mesh)?;
+    let mut scan = load_scan(mesh)?;
+    let warning = apply_texture_options(&mut scan, mesh, texture)?;
     let device = Device::flex();
     let model = HeadModel::procedural(&device);
     let stride = (scan.positions.len() / 1500).max(1);
@@ -44,6 +50,7 @@ pub fn make_scan_subject(cfg: &CaptureConfig, mesh: &Path, out_dir: &Path) -> an
     let out = Subject { params: &params, num_vertices: model.num_vertices(), triangles: scan.faces.len() };
     let mut summary = write_subject(cfg, out_dir, &out, &render, extra)?;
     summary.seconds = start.elapsed().as_secs_f64();
+    summary.warnings.extend(warning);
     Ok(summary)
 }
 

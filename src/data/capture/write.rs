@@ -81,6 +81,7 @@ pub(super) fn write_subject(
         hairstyle: None,
         triangles: subject.triangles,
         seconds: 0.0,
+        warnings: Vec::new(),
     };
     write_metadata(out_dir, cfg, &summary, &back, extra)?;
     Ok(summary)

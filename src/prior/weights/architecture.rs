@@ -11,8 +11,11 @@ use crate::error::input_error;
 /// One StyleGAN2 synthesis network: block resolutions (4, 8, …) and their channel counts.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SynthesisArch {
+    /// Block resolutions 4, 8, … up to the output resolution.
     pub resolutions: Vec<usize>,
+    /// Feature channels of each block (its conv1 outputs).
     pub channels: Vec<usize>,
+    /// Channels of the output image (288 for the released backbone's tri-grid, 32 for its background).
     pub img_channels: usize,
 }
 
@@ -38,28 +41,44 @@ impl SynthesisArch {
 /// One super-resolution block: input/output channels and output resolution.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SrBlockArch {
+    /// Channels into conv0.
     pub in_channels: usize,
+    /// Channels out of conv0 and conv1 (and into the ToRGB).
     pub out_channels: usize,
+    /// Output side in pixels.
     pub resolution: usize,
 }
 
 /// Everything about the generator's shapes, read from a weights file or built for a known configuration.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Architecture {
+    /// Size of the latent z (512 released).
     pub z_dim: usize,
+    /// Size of the camera label (25: cam2world 4×4 + intrinsics 3×3); 0 = unconditional.
     pub c_dim: usize,
+    /// Size of w (512 released).
     pub w_dim: usize,
+    /// Width of the camera-label embedding (0 without conditioning).
     pub embed_features: usize,
+    /// FC layers of the backbone's mapping network.
     pub mapping_layers: usize,
+    /// Equalised-lr multiplier of the mapping layers (`mapping_kwargs.lr_multiplier`, 0.01 released).
     pub mapping_lr_mul: f32,
+    /// The tri-grid backbone (`backbone.synthesis`).
     pub backbone: SynthesisArch,
+    /// The background network (`bcg_synthesis`), if the file has one.
     pub background: Option<SynthesisArch>,
+    /// The super-resolution blocks, in order.
     pub sr_blocks: Vec<SrBlockArch>,
     /// Resolution the super-resolution input is resized to (blocks at a higher resolution up-sample).
     pub sr_input_resolution: usize,
+    /// Decoder input: features per tri-grid plane (32 released).
     pub decoder_in: usize,
+    /// Hidden width of the decoder (64 released).
     pub decoder_hidden: usize,
+    /// Decoder outputs: density + colour features (33 released).
     pub decoder_out: usize,
+    /// Whether the file has the raw-image ToRGB `torgb`.
     pub torgb_raw: bool,
     /// t_mapping (camera self-adaptation): (embed features, layers, output dim).
     pub t_mapping: Option<(usize, usize, usize)>,

@@ -11,14 +11,18 @@ use crate::error::input_error;
 /// One tensor as read from a file: shape (PyTorch order) and row-major f32 values.
 #[derive(Debug, Clone)]
 pub struct HostTensor {
+    /// Dimensions, PyTorch order.
     pub shape: Vec<usize>,
+    /// Row-major values, converted to f32.
     pub data: Vec<f32>,
 }
 
 /// All tensors of a weights file (prefix stripped) plus its metadata.
 #[derive(Debug, Clone, Default)]
 pub struct WeightMap {
+    /// Tensors by `state_dict` name (fixture prefix removed).
     pub tensors: BTreeMap<String, HostTensor>,
+    /// The safetensors metadata, key → string (PanoHead's kwargs are JSON strings).
     pub metadata: HashMap<String, String>,
 }
 

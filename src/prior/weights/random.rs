@@ -10,7 +10,7 @@ use super::{Architecture, HostTensor, WeightMap};
 
 impl WeightMap {
     /// Randomly initialised weights for `arch`, following StyleGAN2's initialisation (weights N(0,1)/lr_mul, biases
-    /// 0, affine biases 1, the [1,3,3,1] filter, noise buffers N(0,1), noise strengths 0, zero `w_avg`).
+    /// 0, affine biases 1, the \[1,3,3,1\] filter, noise buffers N(0,1), noise strengths 0, zero `w_avg`).
     pub fn random(arch: &Architecture, seed: u64) -> Self {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let mut tensors = BTreeMap::new();
@@ -49,7 +49,7 @@ pub fn gaussian(rng: &mut impl Rng) -> f32 {
     ((-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()) as f32
 }
 
-/// StyleGAN2's default resampling filter: outer([1,3,3,1], [1,3,3,1]) / 64, row-major.
+/// StyleGAN2's default resampling filter: outer(\[1,3,3,1\], \[1,3,3,1\]) / 64, row-major.
 pub fn resample_filter_4x4() -> [f32; 16] {
     let k = [1.0f32, 3.0, 3.0, 1.0];
     let mut f = [0.0; 16];

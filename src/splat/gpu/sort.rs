@@ -19,9 +19,13 @@ pub const LARGEST_KEY: [u32; 3] = [u32::MAX; 3];
 wgsl_uniform! {
     /// One step (k, j) of the bitonic network over `size` keys (`struct SortStep` in splat_sort_step.wgsl).
     pub struct SortStep {
+        /// Size of the bitonic sequences being merged in this stage.
         pub k: u32,
+        /// Distance between the compared elements in this step.
         pub j: u32,
+        /// Number of keys (the network is padded to the next power of two).
         pub size: u32,
+        /// Padding to a 16-byte uniform.
         pub pad: u32,
     }
 }
@@ -29,8 +33,11 @@ wgsl_uniform! {
 /// The three key buffers of the intersections, sorted together.
 #[derive(Debug, Clone)]
 pub struct SortKeys {
+    /// Tile index per key (u32, row-major over the tile grid): the primary sort key.
     pub tile: Handle,
+    /// Camera-space depth per key as its f32 bit pattern (u32; orders like the float for positive depths).
     pub depth: Handle,
+    /// Splat index per key (u32): the final tie-break.
     pub id: Handle,
 }
 

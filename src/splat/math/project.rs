@@ -18,9 +18,13 @@ pub const PROJ_STRIDE: usize = 12;
 /// One splat's parameters as stored (pre-activation).
 #[derive(Debug, Clone, Copy)]
 pub struct SplatParams<'a> {
+    /// World position.
     pub mean: Vec3,
+    /// Rotation as an unnormalised quaternion (w, x, y, z).
     pub quat: [f32; 4],
+    /// Natural log of the per-axis scales (world units).
     pub log_scale: Vec3,
+    /// Opacity before the sigmoid.
     pub logit_opacity: f32,
     /// K·3 coefficients, coefficient-major: sh[k*3 + channel].
     pub sh: &'a [f32],
@@ -29,11 +33,17 @@ pub struct SplatParams<'a> {
 /// A splat after projection: what the rasteriser needs, plus its tile rectangle.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Projected {
+    /// Projected mean in pixels (OpenCV image axes; pixel centres at col + 0.5, row + 0.5).
     pub xy: Vec2,
+    /// Inverse of the dilated 2D covariance [[a, b], [b, c]], stored as (a, b, c), in 1/pixels².
     pub conic: [f32; 3],
+    /// Activated opacity (sigmoid of the logit, times the antialias compensation when enabled).
     pub opacity: f32,
+    /// SH colour (+0.5 offset), clamped at zero.
     pub color: Vec3,
+    /// Camera-space z (distance along the optical axis).
     pub depth: f32,
+    /// Screen-space radius in pixels, by the configured [`RadiusRule`].
     pub radius: f32,
     /// Tile rectangle [x0, x1) × [y0, y1).
     pub rect: [u32; 4],

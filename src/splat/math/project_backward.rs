@@ -14,10 +14,15 @@ pub const RASTER_GRAD_STRIDE: usize = 10;
 /// Gradient of the loss with respect to one projected splat.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct ProjectedGrad {
+    /// Gradient of the pixel-space mean.
     pub xy: Vec2,
+    /// Gradient of the conic (a, b, c), with b the single off-diagonal entry.
     pub conic: [f32; 3],
+    /// Gradient of the activated opacity.
     pub opacity: f32,
+    /// Gradient of the clamped colour.
     pub color: Vec3,
+    /// Gradient of the camera-space depth.
     pub depth: f32,
 }
 
@@ -37,9 +42,13 @@ impl ProjectedGrad {
 /// Gradient of the loss with respect to one splat's stored parameters (SH written separately).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct ParamGrads {
+    /// Gradient of the world position (including the SH view-direction path).
     pub mean: Vec3,
+    /// Gradient of the stored, unnormalised quaternion (w, x, y, z).
     pub quat: [f32; 4],
+    /// Gradient of the log scales.
     pub log_scale: Vec3,
+    /// Gradient of the opacity logit.
     pub logit_opacity: f32,
 }
 

@@ -6,9 +6,13 @@
 
 use glam::Vec3;
 
+/// Degree-0 real SH normalisation constant, 1/(2√π).
 pub const SH_C0: f32 = 0.282_094_8;
+/// Degree-1 real SH normalisation constant, √3/(2√π).
 pub const SH_C1: f32 = 0.488_602_5;
+/// Degree-2 real SH constants for bases 4..9 (the INRIA / gsplat values).
 pub const SH_C2: [f32; 5] = [1.092_548_5, -1.092_548_5, 0.315_391_57, -1.092_548_5, 0.546_274_2];
+/// Degree-3 real SH constants for bases 9..16 (the INRIA / gsplat values).
 pub const SH_C3: [f32; 7] =
     [-0.590_043_6, 2.890_611_4, -0.457_045_8, 0.373_176_33, -0.457_045_8, 1.445_305_7, -0.590_043_6];
 
