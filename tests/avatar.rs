@@ -190,6 +190,52 @@ fn tiny_capture_trains_to_a_useful_psnr() {
     assert!(end.psnr > start.psnr + 6.0);
 }
 
+/// The `pseudo_views` term supervises the avatar from cameras the training views never had: given pseudo views
+/// (here the capture's held-out back views, standing in for generated ones) handed over as a stage resource, the back
+/// of the head gets much closer to them than training on the frontal views alone.
+#[test]
+fn pseudo_views_from_a_resource_supervise_the_back_of_the_head() {
+    use avatarback::avatar::config::LossTermSpec;
+    use avatarback::pipeline::artifacts::{PseudoView, PseudoViews};
+    let device = Device::flex();
+    let subject = subject(&device);
+    let back = avatarback::avatar::subject::load_back_views(tiny_capture(), &device, true).unwrap();
+    assert!(!back.is_empty());
+    let to_u8 = |v: f32| (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8;
+    let views = back
+        .iter()
+        .map(|v| {
+            let [h, w, _] = v.image.dims();
+            let data: Vec<u8> = v.image.clone().try_into_vec_as::<f32>().unwrap().into_iter().map(to_u8).collect();
+            PseudoView {
+                image: image::RgbImage::from_raw(w as u32, h as u32, data).unwrap(),
+                mask: image::GrayImage::from_pixel(w as u32, h as u32, image::Luma([255])),
+                camera: v.camera,
+                timestep: v.timestep,
+                azimuth_deg: 180.0,
+                pitch_deg: 0.0,
+            }
+        })
+        .collect();
+    let resources = Resources { pseudo_views: Some(PseudoViews { views }), ..Resources::default() };
+    let mut cfg = tiny_config(120);
+    cfg.train.densify_from_iter = 100_000;
+    let back_psnr = |terms| {
+        let mut tr = trainer_with_terms(&cfg, &subject, terms);
+        while !tr.finished() {
+            tr.step();
+        }
+        avatarback::avatar::evaluate::evaluate_views(&tr.avatar, &back, &tr.background(), &tr.render_options())
+            .unwrap()
+            .psnr
+    };
+    let frontal = back_psnr(Vec::new());
+    let spec = LossTermSpec { kind: "pseudo_views".into(), weight: 1.0, options: Default::default() };
+    let supervised = back_psnr(build_terms(&[spec], &resources).unwrap());
+    eprintln!("back PSNR: frontal only {frontal:.2} dB, with pseudo views {supervised:.2} dB");
+    assert!(supervised > frontal + 2.0, "{frontal:.2} -> {supervised:.2} dB");
+}
+
 /// Train k steps, checkpoint to disk, reload into a fresh trainer, continue: bitwise equal to a straight run, on
 /// both CPU backends.
 #[test]

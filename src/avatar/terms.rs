@@ -111,24 +111,32 @@ impl LrSchedule {
 
 /// Pushes the accumulated opacity towards 1 wherever the target differs from the background: a simple mask term
 /// (mean over pixels of relu(mask − α)), useful to fill holes when the background colour also occurs on the subject.
+/// With `two_sided = true` it is the mask loss mean |mask − α|, which also pulls α to 0 over the background (against
+/// semi-transparent floaters around the head).
 #[derive(Debug, Clone)]
 pub struct AlphaCoverage {
     weight: f64,
     /// Colour distance to the background above which a pixel counts as foreground.
     threshold: f32,
+    /// Also penalise α over the background.
+    two_sided: bool,
 }
 
 impl AlphaCoverage {
-    /// Builds the term from its spec (`options.threshold`, default 0.02).
+    /// Builds the term from its spec (`options.threshold`, default 0.02; `options.two_sided`, default false).
     pub fn from_spec(spec: &LossTermSpec) -> Result<Self, String> {
         let threshold = match spec.options.get("threshold") {
             None => 0.02,
             Some(v) => v.as_float().ok_or("alpha_coverage: options.threshold must be a float")? as f32,
         };
-        if let Some(k) = spec.options.keys().find(|k| k.as_str() != "threshold") {
+        let two_sided = match spec.options.get("two_sided") {
+            None => false,
+            Some(v) => v.as_bool().ok_or("alpha_coverage: options.two_sided must be a bool")?,
+        };
+        if let Some(k) = spec.options.keys().find(|k| !["threshold", "two_sided"].contains(&k.as_str())) {
             return Err(format!("alpha_coverage: unknown option {k:?}"));
         }
-        Ok(Self { weight: spec.weight, threshold })
+        Ok(Self { weight: spec.weight, threshold, two_sided })
     }
 }
 
@@ -146,7 +154,8 @@ impl LossTerm for AlphaCoverage {
         let bg: Tensor<3> = ctx.background.clone().inner().reshape([1, 1, 3]);
         let diff = (ctx.target.clone().inner() - bg).abs().max_dim(2).reshape([h, w]);
         let mask = diff.greater_elem(self.threshold).float().autodiff();
-        Some(burn::tensor::activation::relu(mask - ctx.render.alpha.clone()).mean())
+        let gap = mask - ctx.render.alpha.clone();
+        Some(if self.two_sided { gap.abs().mean() } else { burn::tensor::activation::relu(gap).mean() })
     }
 }
 

@@ -108,3 +108,28 @@ impl LossTerm for PseudoViewLoss {
         Some(l1_loss(out.rgb, view.image.clone().autodiff()))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn spec(kind: &str, options: &str) -> LossTermSpec {
+        LossTermSpec { kind: kind.into(), weight: 0.1, options: toml::from_str(options).unwrap() }
+    }
+
+    #[test]
+    fn kinds_options_and_resources_are_checked() {
+        let none = Resources::default();
+        assert_eq!(build_term(&spec("alpha_coverage", "two_sided = true"), &none).unwrap().name(), "alpha_coverage");
+        let bad = build_term(&spec("alpha_coverage", "two_sided = \"yes\""), &none).err().unwrap();
+        assert!(matches!(bad, TermError::BadOption(ref m) if m.contains("two_sided")), "{bad}");
+        let unknown = build_term(&spec("alpha_coverage", "thresh = 0.1"), &none).err().unwrap();
+        assert!(unknown.to_string().contains("thresh"), "{unknown}");
+        let missing = build_term(&spec("pseudo_views", ""), &none).err().unwrap();
+        assert!(matches!(missing, TermError::MissingResource { what: "pseudo views", .. }), "{missing}");
+        let kind = build_term(&spec("teleport", ""), &none).err().unwrap();
+        assert!(kind.to_string().contains("alpha_coverage, pseudo_views"), "{kind}");
+        let nan = LossTermSpec { weight: f64::NAN, ..spec("alpha_coverage", "") };
+        assert!(matches!(build_term(&nan, &none), Err(TermError::NonFiniteWeight(_))));
+    }
+}
