@@ -65,7 +65,7 @@ pub fn read_camera_file(path: &Path) -> Result<(splat::Camera, Option<[f32; 3]>)
     let text = std::fs::read_to_string(path).map_err(|e| input_error(path, format!("cannot read: {e}")))?;
     let file: CameraFile =
         serde_json::from_str(&text).map_err(|e| input_error(path, format!("bad camera JSON: {e}")))?;
-    let cam = file.frame.to_camera().map_err(|e| input_error(path, e))?;
+    let cam = file.frame.to_camera().map_err(|e| input_error(path, e.to_string()))?;
     Ok((cam, file.background))
 }
 

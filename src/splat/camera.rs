@@ -107,24 +107,46 @@ pub struct FrameCamera {
     pub transform_matrix: [[f32; 4]; 4],
 }
 
+/// What is wrong with a camera frame.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum CameraError {
+    /// Zero width or height.
+    #[error("image size {w}x{h} is empty")]
+    EmptyImage {
+        /// Width in pixels.
+        w: u32,
+        /// Height in pixels.
+        h: u32,
+    },
+    /// Non-finite or non-positive focal lengths, or a non-finite principal point.
+    #[error("bad intrinsics fl_x {} fl_y {} cx {} cy {}", .0[0], .0[1], .0[2], .0[3])]
+    BadIntrinsics([f32; 4]),
+    /// NaN or infinite matrix entries.
+    #[error("transform_matrix has non-finite entries")]
+    NonFiniteTransform,
+    /// A matrix without an inverse.
+    #[error("transform_matrix is not invertible")]
+    SingularTransform,
+}
+
 impl FrameCamera {
-    /// The renderer camera, or a description of what is wrong with the frame.
-    pub fn to_camera(&self) -> Result<Camera, String> {
+    /// The renderer camera, or what is wrong with the frame.
+    pub fn to_camera(&self) -> Result<Camera, CameraError> {
         if self.w == 0 || self.h == 0 {
-            return Err(format!("image size {}x{} is empty", self.w, self.h));
+            return Err(CameraError::EmptyImage { w: self.w, h: self.h });
         }
         let intrinsics = [self.fl_x, self.fl_y, self.cx, self.cy];
         if !intrinsics.iter().all(|v| v.is_finite()) || self.fl_x <= 0.0 || self.fl_y <= 0.0 {
-            return Err(format!("bad intrinsics fl_x {} fl_y {} cx {} cy {}", self.fl_x, self.fl_y, self.cx, self.cy));
+            return Err(CameraError::BadIntrinsics(intrinsics));
         }
         let m = &self.transform_matrix;
         if !m.iter().flatten().all(|v| v.is_finite()) {
-            return Err("transform_matrix has non-finite entries".into());
+            return Err(CameraError::NonFiniteTransform);
         }
         // Rows in the file; glam wants columns.
         let c2w = Mat4::from_cols_array_2d(m).transpose();
         Camera::from_c2w_opengl(c2w, self.w, self.h, self.fl_x, self.fl_y, self.cx, self.cy)
-            .ok_or_else(|| "transform_matrix is not invertible".to_string())
+            .ok_or(CameraError::SingularTransform)
     }
 
     /// The frame of a renderer camera.

@@ -75,7 +75,7 @@ impl GaussianCloud {
     }
 
     /// Checks that all arrays agree with `len()`.
-    pub(super) fn check_lengths(&self) -> Result<(), String> {
+    pub(super) fn check_lengths(&self) -> Result<(), LengthMismatch> {
         let n = self.len();
         let k = self.sh_coeffs();
         let checks = [
@@ -86,14 +86,26 @@ impl GaussianCloud {
         ];
         for (name, got, want) in checks {
             if got != want {
-                return Err(format!("{name} has {got} values, expected {want}"));
+                return Err(LengthMismatch { name, got, want });
             }
         }
         if let Some(b) = &self.binding {
             if b.len() != n {
-                return Err(format!("binding has {} values, expected {n}", b.len()));
+                return Err(LengthMismatch { name: "binding", got: b.len(), want: n });
             }
         }
         Ok(())
     }
+}
+
+/// A property array whose length does not match the number of splats.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("{name} has {got} values, expected {want}")]
+pub struct LengthMismatch {
+    /// The property.
+    pub name: &'static str,
+    /// Values present.
+    pub got: usize,
+    /// Values expected.
+    pub want: usize,
 }
