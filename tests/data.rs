@@ -322,3 +322,49 @@ fn a_separate_colour_map_is_applied_in_either_v_convention() {
     let err = avatarback::data::capture::make_scan_subject(&cfg, &no_uv, &opts, &dir.path().join("x")).unwrap_err();
     assert!(format!("{err:#}").contains("no_uv.obj") && format!("{err:#}").contains("UV"), "{err:#}");
 }
+
+/// A bust: the head continues into a neck and shoulders three head-widths wide. The registration must still find
+/// the head (scale and placement as for the head alone) and report a head-region RMS of millimetres.
+#[test]
+fn registration_of_a_bust_ignores_the_shoulders() {
+    use avatarback::data::register::{head_part, register};
+    use glam::Vec3;
+    let device = Device::flex();
+    let model = HeadModel::procedural(&device);
+    let a = model.arrays();
+    let to_scan = |p: Vec3| p * 100.0 + Vec3::new(3.0, 150.0, -2.0);
+    let head: Vec<Vec3> = a.v_template.iter().map(|p| to_scan(Vec3::from(*p))).collect();
+    let (lo, hi) =
+        a.v_template.iter().fold((Vec3::MAX, Vec3::MIN), |(l, h), p| (l.min(Vec3::from(*p)), h.max(Vec3::from(*p))));
+    let width = hi.x - lo.x;
+    // Shoulders and chest: the surface of a box under the neck, 3 head widths wide, 1.2 head heights tall.
+    let mut torso = Vec::new();
+    let (w, d, h) = (3.0 * width, 1.2 * (hi.z - lo.z), 1.2 * (hi.y - lo.y));
+    let top = lo.y + 0.01;
+    for i in 0..=40 {
+        for j in 0..=20 {
+            let (u, v) = (i as f32 / 40.0 - 0.5, j as f32 / 20.0);
+            torso.push(Vec3::new(u * w, top - v * h, d * 0.5));
+            torso.push(Vec3::new(u * w, top - v * h, -d * 0.5));
+            torso.push(Vec3::new(u * w, top, (v - 0.5) * d));
+        }
+    }
+    let bust: Vec<Vec3> = head.iter().copied().chain(torso.into_iter().map(to_scan)).collect();
+    let found = head_part(&bust);
+    assert!(
+        found.len() < head.len() + 50 && found.len() > head.len() / 2,
+        "{} of {} head points",
+        found.len(),
+        head.len()
+    );
+    let stride = (bust.len() / 1500).max(1);
+    let samples: Vec<Vec3> = bust.iter().step_by(stride).copied().collect();
+    let reg = register(&model, &samples, 80);
+    let alone: Vec<Vec3> = head.iter().step_by((head.len() / 1500).max(1)).copied().collect();
+    let reference = register(&model, &alone, 80);
+    eprintln!("bust: scale {} translation {:?} head-region rms {} m", reg.scale, reg.translation, reg.rms);
+    eprintln!("head alone: scale {} translation {:?} rms {} m", reference.scale, reference.translation, reference.rms);
+    assert!((reg.scale - 0.01).abs() < 0.0001, "scale {}", reg.scale);
+    assert!((reg.translation[1] + 1.5).abs() < 0.02, "translation {:?}", reg.translation);
+    assert!(reg.rms < reference.rms * 1.5 + 0.001, "head-region rms {} m (head alone: {})", reg.rms, reference.rms);
+}

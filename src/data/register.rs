@@ -50,16 +50,48 @@ pub fn register(model: &HeadModel, points: &[Vec3], steps: usize) -> Registratio
     Registration { scale: x[0].exp(), translation: [x[1], x[2], x[3]], shape: x[4..].to_vec(), rms }
 }
 
-/// Scale and translation that match the widths and align the tops and the x/z centres.
+/// Scale and translation that match the head widths and align the tops and the x/z centres. On a bust, the scan's
+/// head is found first ([`head_part`]), so the shoulders do not set the scale.
 fn initial_similarity(template: &[Vec3], points: &[Vec3]) -> (f32, Vec3) {
     let bounds = |ps: &[Vec3]| {
         ps.iter().fold((Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)), |(lo, hi), p| (lo.min(*p), hi.max(*p)))
     };
     let (hl, hh) = bounds(template);
-    let (sl, sh) = bounds(points);
+    let head = head_part(points);
+    let (sl, sh) = bounds(&head);
     let s = (hh.x - hl.x) / (sh.x - sl.x).max(1e-9);
     let centre = |lo: Vec3, hi: Vec3| Vec3::new((lo.x + hi.x) * 0.5, hi.y, (lo.z + hi.z) * 0.5);
     (s, centre(hl, hh) - centre(sl, sh) * s)
+}
+
+/// The points of the head of a scan that may continue into a neck and shoulders (+y up): walking down from the top
+/// in slices of 2 % of the height, the head ends at the first slice whose width falls below 70 % of the widest slice
+/// above it (the neck). A scan whose width never narrows that way is all head.
+pub fn head_part(points: &[Vec3]) -> Vec<Vec3> {
+    let (lo, hi) = points.iter().fold((f32::MAX, f32::MIN), |(lo, hi), p| (lo.min(p.y), hi.max(p.y)));
+    let height = (hi - lo).max(1e-9);
+    const SLICES: usize = 50;
+    let mut extent = [(f32::MAX, f32::MIN); SLICES];
+    for p in points {
+        let k = (((hi - p.y) / height * SLICES as f32) as usize).min(SLICES - 1);
+        extent[k] = (extent[k].0.min(p.x), extent[k].1.max(p.x));
+    }
+    let width = |k: usize| (extent[k].1 - extent[k].0).max(0.0);
+    let mut widest = 0.0f32;
+    let mut end = SLICES;
+    for k in 0..SLICES {
+        if extent[k].0 > extent[k].1 {
+            continue;
+        }
+        // Skip the crown (a few narrow slices at the very top) before looking for the neck.
+        if widest > 0.0 && k >= 5 && width(k) < 0.7 * widest {
+            end = k;
+            break;
+        }
+        widest = widest.max(width(k));
+    }
+    let bottom = hi - height * end as f32 / SLICES as f32;
+    points.iter().copied().filter(|p| p.y >= bottom).collect()
 }
 
 /// One chamfer evaluation: the loss and its gradient with respect to `x` = [log s, t, shape].
