@@ -27,9 +27,10 @@ const GRAD_TOL: f32 = 1e-5;
 /// Gradient tolerance on ndarray and wgpu. Measured: ndarray ≤ 4.2e-6 on tiny_c and tiny_d, wgpu (lavapipe) ≤ 3e-6
 /// on tiny_c and 1.2e-4 on tiny_d; on tiny_a both give the same deviation at the same elements (3.9e-5 on d/dws,
 /// 3.0e-4 on one backbone weight), where flex matches PanoHead to 1.6e-6. tiny_a's views are axis-aligned (yaw 0, 90,
-/// 180, no pitch), but the deviation already shows in d(planes)/dws (1.2e-4), i.e. in the StyleGAN2 backbone alone
-/// (modulated convolutions, FIR up-sampling, lrelu), before any ray marching; the forward agrees to 2e-6
-/// everywhere. Not yet pinned down.
+/// 180, no pitch), but the deviation already shows in d(planes)/dws (1.2e-4), i.e. in the StyleGAN2 backbone alone,
+/// and only once its last block (b32: up-sampling modulated conv, conv, ToRGB) is included — the first three blocks
+/// agree to 7e-7. clamp and lrelu backwards agree between the backends; the forward agrees to 2e-6 everywhere. Not
+/// yet pinned down.
 const GRAD_TOL_WGPU: f32 = 1e-3;
 
 const FIXTURE_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/panohead");
