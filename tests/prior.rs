@@ -29,8 +29,10 @@ const GRAD_TOL: f32 = 1e-5;
 /// 3.0e-4 on one backbone weight), where flex matches PanoHead to 1.6e-6. tiny_a's views are axis-aligned (yaw 0, 90,
 /// 180, no pitch), but the deviation already shows in d(planes)/dws (1.2e-4), i.e. in the StyleGAN2 backbone alone,
 /// and only once its last block (b32: up-sampling modulated conv, conv, ToRGB) is included — the first three blocks
-/// agree to 7e-7. clamp and lrelu backwards agree between the backends; the forward agrees to 2e-6 everywhere. Not
-/// yet pinned down.
+/// agree to 7e-7. Each primitive of that block (conv, transposed conv, FIR filter, up-sampling, clamp, lrelu) agrees
+/// between the backends to ≤ 2e-6 on random inputs, so the likely cause is an ill-conditioned gradient sum in that
+/// block (large cancelling terms) under different summation orders rather than a wrong op; the forward agrees to
+/// 2e-6 everywhere. Not yet proven.
 const GRAD_TOL_WGPU: f32 = 1e-3;
 
 const FIXTURE_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/panohead");
@@ -835,57 +837,4 @@ fn select_rows_gradients_match_the_cpu_past_65535_indices() {
     let plain = run(&wd.autodiff(), false);
     let err = plain.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
     eprintln!("plain select on wgpu: max abs err {err:e} (the backend limit this works around; 0 once fixed upstream)");
-}
-
-#[test]
-#[ignore]
-fn debug_conv_ops() {
-    use burn::tensor::module::{conv2d, conv_transpose2d};
-    use burn::tensor::ops::{ConvOptions, ConvTransposeOptions};
-    #[allow(deprecated)]
-    let nd = Device::ndarray();
-    for (c, hw) in [(64usize, 16usize), (32, 33), (32, 32), (3, 16), (3, 32)] {
-        let filter = Tensor::<2>::from_floats([[1.0, 3.0, 3.0, 1.0]], &Device::flex());
-        let fv = host(filter.clone().transpose().matmul(filter).div_scalar(64.0));
-        let xv = random_vec(3 * c * hw * hw, 5);
-        for op in ["fir", "up"] {
-            let run = |device: &Device| {
-                let f = Tensor::<2>::from_data(TensorData::new(fv.clone(), [4, 4]), device);
-                let x = Tensor::<4>::from_data(TensorData::new(xv.clone(), [3, c, hw, hw]), device).require_grad();
-                let y = if op == "fir" { avatarback::prior::layers::fir_filter(x.clone(), &f, 1) } else { avatarback::prior::layers::upsample2d(x.clone(), &f) };
-                let r = Tensor::<4>::from_data(TensorData::new(random_vec(y.dims().iter().product(), 3), y.dims()), device);
-                host(x.grad(&(y * r).sum().backward()).unwrap())
-            };
-            let a = run(&Device::flex().autodiff());
-            let b = run(&nd.clone().autodiff());
-            let s = a.iter().fold(0.0f32, |m, v| m.max(v.abs()));
-            let e = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max) / s;
-            eprintln!("{op} c {c} hw {hw}: dx {e:.2e}");
-        }
-    }
-    for (ci, co, hw) in [(64usize, 32usize, 8usize)] {
-        let xv = random_vec(3 * ci * hw * hw, 1);
-        let wv = random_vec(ci * co * 9, 2);
-        for op in ["convT", "conv"] {
-            let run = |device: &Device| {
-                let x = Tensor::<4>::from_data(TensorData::new(xv.clone(), [3, ci, hw, hw]), device).require_grad();
-                let w = Tensor::<4>::from_data(TensorData::new(wv.clone(), [ci, co, 3, 3]), device).require_grad();
-                let y = if op == "convT" {
-                    conv_transpose2d(x.clone(), w.clone(), None, ConvTransposeOptions::new([2, 2], [0, 0], [0, 0], [1, 1], 1))
-                } else {
-                    conv2d(x.clone(), w.clone().swap_dims(0, 1), None, ConvOptions::new([1, 1], [1, 1], [1, 1], 1))
-                };
-                let r = Tensor::<4>::from_data(TensorData::new(random_vec(y.dims().iter().product(), 3), y.dims()), device);
-                let g = (y * r).sum().backward();
-                (host(x.grad(&g).unwrap()), host(w.grad(&g).unwrap()))
-            };
-            let (ax, aw) = run(&Device::flex().autodiff());
-            let (bx, bw) = run(&nd.clone().autodiff());
-            let ratio = |a: &[f32], b: &[f32]| {
-                let s = a.iter().fold(0.0f32, |m, v| m.max(v.abs()));
-                a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max) / s
-            };
-            eprintln!("{op} ci {ci} co {co} hw {hw}: dx {:.2e} dw {:.2e}", ratio(&ax, &bx), ratio(&aw, &bw));
-        }
-    }
 }
