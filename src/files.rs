@@ -8,6 +8,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 
+use crate::error::input_error;
+
 /// Writes `bytes` to `path` through `.<name>.tmp-<pid>` in the same folder: write, fsync, rename. The temporary
 /// file is removed when anything fails.
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
@@ -50,6 +52,40 @@ pub fn remove_stale_temporaries(dir: &Path) {
             let _ = fs::remove_file(&path);
         }
     }
+}
+
+/// Fills the folder `out` through `make`, which writes into `.<name>.partial` beside it; the temporary folder is
+/// renamed to `out` (replacing what was there) only when `make` succeeds, and removed when it fails, so `out` is
+/// complete or untouched. Error messages name the files by their final paths. A `.partial` folder a killed process
+/// left behind is cleared first.
+pub fn write_dir_atomically<T>(out: &Path, make: impl FnOnce(&Path) -> anyhow::Result<T>) -> anyhow::Result<T> {
+    let parent = match out.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let name = out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "output".into());
+    let tmp = parent.join(format!(".{name}.partial"));
+    let unwritable = |e: std::io::Error| input_error(&parent, format!("cannot write here: {e}"));
+    fs::create_dir_all(&parent).map_err(unwritable)?;
+    if tmp.exists() {
+        fs::remove_dir_all(&tmp).map_err(unwritable)?;
+    }
+    fs::create_dir(&tmp).map_err(unwritable)?;
+    let made = match make(&tmp) {
+        Ok(v) => v,
+        Err(e) => {
+            let _ = fs::remove_dir_all(&tmp);
+            let msg = format!("{e:#}").replace(&*tmp.to_string_lossy(), &out.to_string_lossy());
+            let io = e.chain().any(|c| c.downcast_ref::<std::io::Error>().is_some());
+            let user = e.chain().any(|c| c.downcast_ref::<crate::error::InputError>().is_some());
+            return Err(if io || user { input_error(out, msg) } else { anyhow::anyhow!(msg) });
+        }
+    };
+    if out.exists() {
+        fs::remove_dir_all(out).map_err(|e| input_error(out, format!("cannot replace: {e}")))?;
+    }
+    fs::rename(&tmp, out).map_err(|e| input_error(out, format!("cannot move the finished folder here: {e}")))?;
+    Ok(made)
 }
 
 /// Writes `value` as pretty JSON.

@@ -1,6 +1,9 @@
 //! The avatar end to end: binding geometry, densification bookkeeping, training on a tiny procedural capture,
 //! and exact resume (in-process and through `fit` with a corrupted newest checkpoint).
 
+mod common;
+use common::files_under;
+
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
@@ -511,21 +514,8 @@ fn sigkilled_fit_resumes_from_the_right_checkpoint_to_the_same_result() {
             let b = std::fs::read(run_dir.join(file)).unwrap_or_else(|e| panic!("{point}: {file}: {e}"));
             assert!(a == b, "{point}: {file} differs after SIGKILL and resume");
         }
-        let leftovers: Vec<_> = walk(&run_dir).into_iter().filter(|p| p.to_string_lossy().contains(".tmp-")).collect();
+        let leftovers: Vec<_> =
+            files_under(&run_dir).into_iter().filter(|p| p.to_string_lossy().contains(".tmp-")).collect();
         assert!(leftovers.is_empty(), "{point}: temporary files left: {leftovers:?}");
     }
-}
-
-/// Every file under `dir`.
-fn walk(dir: &Path) -> Vec<PathBuf> {
-    let mut out = Vec::new();
-    for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
-        let p = e.path();
-        if p.is_dir() {
-            out.extend(walk(&p));
-        } else {
-            out.push(p);
-        }
-    }
-    out
 }

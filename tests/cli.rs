@@ -3,6 +3,9 @@
 //! datasets, bad PLY and safetensors files, an unwritable `--out`, a full disk (a child limited by RLIMIT_FSIZE),
 //! an `--out` that is a file, and `capture --out` into a folder that is not a capture.
 
+mod common;
+use common::{copy_dir, files_under};
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
@@ -29,31 +32,6 @@ fn dataset() -> &'static Path {
         make_procedural_subject(&cfg, &dir).expect("capture");
         dir
     })
-}
-
-fn copy_dir(src: &Path, dst: &Path) {
-    std::fs::create_dir_all(dst).unwrap();
-    for e in std::fs::read_dir(src).unwrap().flatten() {
-        let to = dst.join(e.file_name());
-        if e.path().is_dir() {
-            copy_dir(&e.path(), &to);
-        } else {
-            std::fs::copy(e.path(), to).unwrap();
-        }
-    }
-}
-
-/// Every file under `dir` (empty when it does not exist).
-fn files_under(dir: &Path) -> Vec<PathBuf> {
-    let mut out = Vec::new();
-    for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
-        if e.path().is_dir() {
-            out.extend(files_under(&e.path()));
-        } else {
-            out.push(e.path());
-        }
-    }
-    out
 }
 
 /// Runs the binary (optionally under `ulimit -f <blocks>` with SIGXFSZ ignored, so writes fail with EFBIG).

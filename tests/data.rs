@@ -1,6 +1,9 @@
 //! Data tests: a tiny procedural capture read back through the dataset loader, and every bad-input case rejected
 //! with a message naming the offending file (exit code 2).
 
+mod common;
+use common::copy_dir;
+
 use std::path::{Path, PathBuf};
 
 use avatarback::data::capture::{make_procedural_subject, CaptureConfig};
@@ -93,19 +96,6 @@ fn broken(src: &Path, split: Split, f: impl FnOnce(&Path)) -> (String, i32) {
     f(&dst);
     let err = Dataset::load(&dst, split).expect_err("loading should fail");
     (format!("{err:#}"), exit_code(&err))
-}
-
-fn copy_dir(src: &Path, dst: &Path) {
-    std::fs::create_dir_all(dst).unwrap();
-    for entry in std::fs::read_dir(src).unwrap() {
-        let entry = entry.unwrap();
-        let to = dst.join(entry.file_name());
-        if entry.file_type().unwrap().is_dir() {
-            copy_dir(&entry.path(), &to);
-        } else {
-            std::fs::copy(entry.path(), to).unwrap();
-        }
-    }
 }
 
 fn edit_json(path: &Path, edit: impl FnOnce(&mut serde_json::Value)) {

@@ -16,7 +16,7 @@ use anyhow::Context;
 use burn::prelude::*;
 use safetensors::tensor::{Dtype, TensorView};
 
-pub use crate::files::write_atomically;
+use crate::files::write_atomically;
 
 /// Format tag written into every header.
 pub const FORMAT: &str = "avatarback-checkpoint-1";

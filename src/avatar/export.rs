@@ -6,8 +6,9 @@ use std::path::Path;
 
 use anyhow::Context;
 
-use super::checkpoint::{serialize_tensors, write_atomically, HostTensor};
+use super::checkpoint::{serialize_tensors, HostTensor};
 use super::model::{Avatar, GAUSSIAN_GROUPS, HEAD_GROUPS};
+use crate::files::write_atomically;
 use crate::splat::ply::{write_ply, GaussianCloud};
 
 /// Writes the avatar posed at `timestep` as a standard 3DGS PLY (world space) with the binding as `binding_0`.
@@ -42,8 +43,6 @@ pub fn write_avatar(path: &Path, avatar: &Avatar) -> anyhow::Result<()> {
     let bytes = serialize_tensors(&avatar_tensors(avatar))?;
     write_atomically(path, &bytes)
 }
-
-pub use crate::files::{write_json, write_png};
 
 /// Number of Gaussians bound to each face (never zero after training).
 pub fn faces_covered(avatar: &Avatar) -> usize {

@@ -6,12 +6,11 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::Context;
-
 use crate::data::appearance::Hairstyle;
 use crate::data::capture::{make_procedural_subject, make_scan_subject, CaptureConfig};
 use crate::data::scan::TextureOptions;
 use crate::error::input_error;
+use crate::files::write_dir_atomically;
 
 /// Arguments of `avatarback capture`.
 #[derive(Debug, clap::Args)]
@@ -68,25 +67,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         progress: true,
     };
     check_out_folder(&args.out, args.force)?;
-    let tmp = temporary_sibling(&args.out)?;
-    let made = match &args.mesh {
+    let mut s = write_dir_atomically(&args.out, |tmp| match &args.mesh {
         Some(mesh) => {
             let texture = TextureOptions { texture: args.texture.clone(), flip_v: args.flip_v };
-            make_scan_subject(&cfg, mesh, &texture, &tmp)
+            make_scan_subject(&cfg, mesh, &texture, tmp)
         }
-        None => make_procedural_subject(&cfg, &tmp),
-    };
-    let mut s = match made {
-        Ok(s) => s,
-        Err(e) => {
-            let _ = std::fs::remove_dir_all(&tmp);
-            // Name the files as the user will know them, not by the temporary folder.
-            let msg = format!("{e:#}").replace(&*tmp.to_string_lossy(), &args.out.to_string_lossy());
-            let io = e.chain().any(|c| c.downcast_ref::<std::io::Error>().is_some());
-            return Err(if io { input_error(&args.out, msg) } else { anyhow::anyhow!(msg) });
-        }
-    };
-    replace_folder(&tmp, &args.out)?;
+        None => make_procedural_subject(&cfg, tmp),
+    })?;
     s.out_dir = args.out.clone();
     for w in &s.warnings {
         eprintln!("warning: {w}");
@@ -123,28 +110,4 @@ fn check_out_folder(out: &Path, force: bool) -> anyhow::Result<()> {
     } else {
         Err(input_error(out, "is a non-empty folder that is not a capture; pass --force to replace it"))
     }
-}
-
-/// `<parent>/.<name>.partial-<pid>`, created empty.
-fn temporary_sibling(out: &Path) -> anyhow::Result<PathBuf> {
-    let parent = match out.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    std::fs::create_dir_all(&parent).map_err(|e| input_error(&parent, format!("cannot create the folder: {e}")))?;
-    let name = out.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "capture".into());
-    let tmp = parent.join(format!(".{name}.partial-{}", std::process::id()));
-    if tmp.exists() {
-        std::fs::remove_dir_all(&tmp).with_context(|| format!("removing {}", tmp.display()))?;
-    }
-    std::fs::create_dir(&tmp).map_err(|e| input_error(&parent, format!("cannot write here: {e}")))?;
-    Ok(tmp)
-}
-
-/// Moves the finished capture `tmp` to `out`, replacing what `check_out_folder` allowed to be replaced.
-fn replace_folder(tmp: &Path, out: &Path) -> anyhow::Result<()> {
-    if out.exists() {
-        std::fs::remove_dir_all(out).map_err(|e| input_error(out, format!("cannot replace: {e}")))?;
-    }
-    std::fs::rename(tmp, out).map_err(|e| input_error(out, format!("cannot move the capture here: {e}")))
 }

@@ -85,7 +85,7 @@ pub fn run(args: Args) -> Result<()> {
     let (w, h) = (camera.width, camera.height);
     let rgb: Vec<f32> = out.rgb.into_data().convert::<f32>().try_into_vec::<f32>().expect("f32 image");
     let alpha: Vec<f32> = out.alpha.into_data().convert::<f32>().try_into_vec::<f32>().expect("f32 alpha");
-    crate::splat::image_io::write_rgb_png(&args.out, &rgb, w, h)?;
+    crate::files::write_float_png(&args.out, &rgb, w, h)?;
     if let Some(raw) = &args.raw {
         crate::splat::image_io::write_raw_safetensors(
             raw,

@@ -106,9 +106,7 @@ impl FitSummary {
 /// Runs (or resumes) a fit.
 pub fn fit(opts: &FitOptions) -> anyhow::Result<FitSummary> {
     let start = Instant::now();
-    validate_stages(&opts.config).map_err(|e| input_error("config", e.to_string()))?;
     let (run_dir, config, record) = prepare_run(opts)?;
-    validate_stages(&config).map_err(|e| input_error(run_dir.join("config.toml"), e.to_string()))?;
     let setup = load_inputs(&run_dir, &config, &record, &opts.device);
     let (data_dir, subject) = match setup {
         Ok(inputs) => inputs,
@@ -182,6 +180,7 @@ fn prepare_run(opts: &FitOptions) -> anyhow::Result<(PathBuf, FitConfig, RunReco
         let text = std::fs::read_to_string(&cfg_path)
             .map_err(|e| input_error(&cfg_path, format!("not a run folder (cannot read config.toml: {e})")))?;
         let config = FitConfig::from_toml(&text).map_err(|e| input_error(&cfg_path, e.to_string()))?;
+        validate_stages(&config).map_err(|e| input_error(&cfg_path, e.to_string()))?;
         let rec_path = dir.join("run.json");
         let rec_text = std::fs::read_to_string(&rec_path).map_err(|e| input_error(&rec_path, e.to_string()))?;
         let record: RunRecord = serde_json::from_str(&rec_text).map_err(|e| input_error(&rec_path, e.to_string()))?;
@@ -189,6 +188,7 @@ fn prepare_run(opts: &FitOptions) -> anyhow::Result<(PathBuf, FitConfig, RunReco
         return Ok((dir.clone(), config, record));
     }
     opts.config.validate().map_err(|e| input_error("config", e.to_string()))?;
+    validate_stages(&opts.config).map_err(|e| input_error("config", e.to_string()))?;
     if let Some(d) = &opts.data {
         if !d.join("transforms_train.json").is_file() {
             return Err(input_error(d, "not a dataset folder (no transforms_train.json)"));
@@ -219,11 +219,8 @@ fn ensure_capture(run_dir: &Path, config: &FitConfig) -> anyhow::Result<PathBuf>
     if data.join("transforms_train.json").is_file() {
         return Ok(data);
     }
-    let tmp = run_dir.join("data.partial");
-    if tmp.exists() {
-        std::fs::remove_dir_all(&tmp).with_context(|| format!("removing {}", tmp.display()))?;
-    }
-    crate::data::capture::make_procedural_subject(&config.capture, &tmp)?;
-    std::fs::rename(&tmp, &data).with_context(|| format!("moving the capture to {}", data.display()))?;
+    crate::files::write_dir_atomically(&data, |tmp| {
+        crate::data::capture::make_procedural_subject(&config.capture, tmp)
+    })?;
     Ok(data)
 }

@@ -6,8 +6,6 @@ use std::path::Path;
 
 use anyhow::Result;
 
-pub use crate::files::write_float_png as write_rgb_png;
-
 /// Writes named float32 tensors to a safetensors file.
 pub fn write_raw_safetensors(path: &Path, tensors: &[(&str, &[f32], Vec<usize>)]) -> Result<()> {
     let views: Vec<(String, safetensors::tensor::TensorView<'_>)> = tensors
