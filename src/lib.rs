@@ -7,9 +7,9 @@
 //! own WGSL kernels, inside one autodiff graph.
 //!
 //! Modules follow the architecture: [`splat`] renders Gaussians, [`head`] is the parametric head model, [`avatar`]
-//! binds and trains Gaussians on it, [`pipeline`] runs the stages of a fit, [`prior`] is the tri-plane generator,
+//! binds and trains Gaussians on it, [`pipeline`] runs the stages of a fit, [`prior`] is the tri-plane generator, [`ssg`] inverts it on a subject,
 //! [`data`] reads and writes datasets, [`metrics`] scores images, [`cli`] is the command line; [`files`] writes
-//! outputs atomically, [`error`] classifies errors for exit codes and [`failpoint`] lets tests crash the process.
+//! outputs atomically, [`progress`] draws progress bars, [`error`] classifies errors for exit codes and [`failpoint`] lets tests crash the process.
 //! [`wgsl`] launches the hand-written WGSL passes of the renderer and the generator, and [`bench_util`] holds what
 //! the two benchmarks share.
 
@@ -25,6 +25,8 @@ pub mod head;
 pub mod metrics;
 pub mod pipeline;
 pub mod prior;
+pub mod progress;
 pub mod splat;
+pub mod ssg;
 pub mod tensor_ops;
 pub mod wgsl;

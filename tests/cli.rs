@@ -237,3 +237,89 @@ fn render_generate_and_bench_reject_bad_files_and_outputs() {
         "",
     );
 }
+
+#[test]
+fn invert_and_train_prior_reject_bad_views_priors_and_configs() {
+    let dir = tempfile::tempdir().unwrap();
+    let tiny = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/panohead/tiny_a.safetensors");
+    let img = image::RgbImage::from_pixel(20, 16, image::Rgb([200, 120, 90]));
+    img.save(dir.path().join("a.png")).unwrap();
+    let label: Vec<f32> = avatarback::prior::camera::sampler_label(0.0, 0.0, glam::Vec3::ZERO, 2.7).to_vec();
+    let views = |name: &str, body: serde_json::Value| {
+        let p = dir.path().join(name);
+        std::fs::write(&p, body.to_string()).unwrap();
+        p
+    };
+    let short = views("short.json", serde_json::json!({ "labels": [["a.png", &label[..24]]] }));
+    let nan = views(
+        "nan.json",
+        serde_json::json!({ "labels": [["a.png", label.iter().enumerate().map(|(i, v)| if i == 3 { serde_json::Value::Null } else { serde_json::json!(v) }).collect::<Vec<_>>()]] }),
+    );
+    let missing = views("missing.json", serde_json::json!({ "labels": [["absent.png", label]] }));
+    let not_json = dir.path().join("broken.json");
+    std::fs::write(&not_json, "{\"labels\": [").unwrap();
+    let out = dir.path().join("inv");
+    let invert = |views: &Path| {
+        vec![
+            "invert".to_string(),
+            "--quiet".into(),
+            "--prior".into(),
+            tiny.into(),
+            "--views".into(),
+            s(views).into(),
+            "--out".into(),
+            s(&out).into(),
+            "--latent-steps".into(),
+            "1".into(),
+            "--weight-steps".into(),
+            "0".into(),
+        ]
+    };
+    let cases: [(&Path, &str, &str); 4] = [
+        (&short, "short.json", "24 values, expected 25"),
+        (&nan, "nan.json", "non-finite"),
+        (&missing, "absent.png", "cannot read"),
+        (&not_json, "broken.json", "not JSON"),
+    ];
+    for (path, names, says) in cases {
+        let args = invert(path);
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        rejects(names, &args, None, names, says);
+        assert!(!out.exists(), "{names}: an output folder was left behind");
+    }
+    // A prior of the wrong architecture (the LPIPS weights) and one with a non-finite weight.
+    let wrong = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/lpips_random/alex.safetensors");
+    let good = views("good.json", serde_json::json!({ "labels": [["a.png", label]] }));
+    let mut args = invert(&good);
+    args[3] = wrong.into();
+    let args_ref: Vec<&str> = args.iter().map(String::as_str).collect();
+    rejects("wrong architecture", &args_ref, None, "alex.safetensors", "tensor");
+    let mut weights = avatarback::prior::weights::WeightMap::load(Path::new(tiny)).unwrap();
+    weights.tensors.get_mut("decoder.net.0.bias").unwrap().data[0] = f32::NAN;
+    let nan_prior = dir.path().join("nan_prior.safetensors");
+    weights.save(&nan_prior).unwrap();
+    args[3] = s(&nan_prior).into();
+    let args_ref: Vec<&str> = args.iter().map(String::as_str).collect();
+    rejects("non-finite weight", &args_ref, None, "nan_prior.safetensors", "non-finite");
+    assert!(!out.exists());
+
+    let cfg = dir.path().join("prior.toml");
+    std::fs::write(&cfg, "name = \"p\"\nstepz = 3\n").unwrap();
+    let runs = dir.path().join("runs");
+    rejects(
+        "unknown field",
+        &["train-prior", "--quiet", "--config", s(&cfg), "--out", s(&runs)],
+        None,
+        "prior.toml",
+        "stepz",
+    );
+    std::fs::write(&cfg, "name = \"p\"\n[population]\nsplit = \"held_out\"\n").unwrap();
+    rejects(
+        "held-out seeds",
+        &["train-prior", "--quiet", "--config", s(&cfg), "--out", s(&runs)],
+        None,
+        "prior.toml",
+        "training seeds",
+    );
+    assert!(files_under(&runs).is_empty(), "a run folder was left behind: {:?}", files_under(&runs));
+}

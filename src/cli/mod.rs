@@ -4,9 +4,12 @@ use clap::{Parser, Subcommand};
 
 pub mod bench;
 pub mod capture;
+pub mod eval_prior;
 pub mod fit;
 pub mod generate;
+pub mod invert;
 pub mod render;
+pub mod train_prior;
 
 /// Complete 3D Gaussian head avatars from front-view captures (AvatarBack).
 #[derive(Debug, Parser)]
@@ -28,6 +31,12 @@ pub enum Command {
     Capture(capture::Args),
     /// Render a 3DGS PLY from one camera to PNG (and raw safetensors).
     Render(render::Args),
+    /// Measure a prior on held-out population seeds: back views after inverting the frontal rig, against w_avg.
+    EvalPrior(eval_prior::Args),
+    /// Invert a generator on a set of views (multi-view PTI): latent, tuned generator, novel views.
+    Invert(invert::Args),
+    /// Train the built-in generator prior on the procedural 360° population (resumable).
+    TrainPrior(train_prior::Args),
     /// Benchmarks: renderer and generator speed and memory.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -40,6 +49,9 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Generate(args) => generate::run(args),
         Command::Capture(args) => capture::run(args),
         Command::Render(args) => render::run(args),
+        Command::Invert(args) => invert::run(args),
+        Command::EvalPrior(args) => eval_prior::run(args),
+        Command::TrainPrior(args) => train_prior::run(args),
         Command::Bench(cmd) => bench::run(cmd),
     }
 }

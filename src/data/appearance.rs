@@ -11,42 +11,10 @@ use glam::Vec3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::head::procedural::{smoothstep, Landmarks, ProceduralHead};
+use crate::head::procedural::{smoothstep, Landmarks};
 use crate::head::Region;
 
-/// Hairstyles of the procedural subject.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "lowercase")]
-pub enum Hairstyle {
-    /// Short hair, a few millimetres over the scalp and the back of the head.
-    Short,
-    /// Very short clipped hair.
-    Buzz,
-    /// A chin-length bob with volume over the ears and the back.
-    Bob,
-    /// Long hair falling behind the neck.
-    Long,
-}
-
-impl Hairstyle {
-    /// All styles.
-    pub const ALL: [Hairstyle; 4] = [Hairstyle::Short, Hairstyle::Buzz, Hairstyle::Bob, Hairstyle::Long];
-
-    /// Lower-case name.
-    pub fn name(self) -> &'static str {
-        match self {
-            Hairstyle::Short => "short",
-            Hairstyle::Buzz => "buzz",
-            Hairstyle::Bob => "bob",
-            Hairstyle::Long => "long",
-        }
-    }
-
-    /// Parses a style name.
-    pub fn parse(name: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|s| s.name().eq_ignore_ascii_case(name))
-    }
-}
+pub use crate::data::hair::{HairParams, Hairstyle};
 
 /// Surface materials.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -66,8 +34,8 @@ pub enum Material {
 /// The colours and style of one subject (drawn from the seed).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Appearance {
-    /// The hairstyle (drawn, or the override).
-    pub hairstyle: Hairstyle,
+    /// The hairstyle and its parameters (drawn, or the override).
+    pub hair_style: HairParams,
     /// Base skin albedo, RGB in [0, 1].
     pub skin: Vec3,
     /// Lip albedo, RGB in [0, 1] (derived from the skin tone).
@@ -78,9 +46,14 @@ pub struct Appearance {
     pub iris: Vec3,
     /// Offset of the noise lattice (varies the mottling per seed).
     pub noise_offset: Vec3,
+    /// Stubble or beard density on the lower face, 0 (clean-shaven) to 1 (full beard).
+    pub beard: f32,
+    /// Width of the eyebrows relative to the template's (1 = the template).
+    pub brow_scale: f32,
 }
 
-const SKIN_TONES: [[f32; 3]; 6] = [
+/// Skin tones from light to deep (a population interpolates between neighbours).
+pub const SKIN_TONES: [[f32; 3]; 6] = [
     [0.93, 0.76, 0.65],
     [0.87, 0.67, 0.54],
     [0.78, 0.57, 0.44],
@@ -88,7 +61,8 @@ const SKIN_TONES: [[f32; 3]; 6] = [
     [0.47, 0.32, 0.23],
     [0.36, 0.24, 0.17],
 ];
-const HAIR_COLOURS: [[f32; 3]; 6] = [
+/// Hair colours: black, dark brown, brown, auburn, blond, grey.
+pub const HAIR_COLOURS: [[f32; 3]; 6] = [
     [0.09, 0.075, 0.07],
     [0.17, 0.11, 0.07],
     [0.33, 0.21, 0.12],
@@ -96,20 +70,25 @@ const HAIR_COLOURS: [[f32; 3]; 6] = [
     [0.70, 0.56, 0.34],
     [0.55, 0.53, 0.52],
 ];
-const IRIS_COLOURS: [[f32; 3]; 4] = [[0.30, 0.18, 0.09], [0.25, 0.42, 0.60], [0.30, 0.42, 0.25], [0.45, 0.33, 0.18]];
+/// Iris colours: brown, blue, green, hazel.
+pub const IRIS_COLOURS: [[f32; 3]; 4] =
+    [[0.30, 0.18, 0.09], [0.25, 0.42, 0.60], [0.30, 0.42, 0.25], [0.45, 0.33, 0.18]];
 
 impl Appearance {
-    /// Draws an appearance from `seed`; `hairstyle` overrides the drawn style.
+    /// Draws a capture subject's appearance from `seed`; `hairstyle` overrides the drawn style. The draw covers the
+    /// four original styles at their standard parameters, with no beard, so a seed gives the subject it always gave
+    /// (the population sampler draws from every style and parameter).
     pub fn from_seed(seed: u64, hairstyle: Option<Hairstyle>) -> Self {
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_a11e);
         let pick = |rng: &mut ChaCha8Rng, n: usize| rng.random_range(0..n);
         let skin = Vec3::from(SKIN_TONES[pick(&mut rng, SKIN_TONES.len())]);
         let hair = Vec3::from(HAIR_COLOURS[pick(&mut rng, HAIR_COLOURS.len())]);
         let iris = Vec3::from(IRIS_COLOURS[pick(&mut rng, IRIS_COLOURS.len())]);
-        let style = Hairstyle::ALL[pick(&mut rng, Hairstyle::ALL.len())];
+        let style = Hairstyle::CAPTURE[pick(&mut rng, Hairstyle::CAPTURE.len())];
         let lips = skin * Vec3::new(0.84, 0.60, 0.60) + Vec3::new(0.05, 0.0, 0.01);
         let noise_offset = Vec3::new(rng.random::<f32>(), rng.random::<f32>(), rng.random::<f32>()) * 100.0;
-        Self { hairstyle: hairstyle.unwrap_or(style), skin, lips, hair, iris, noise_offset }
+        let hair_style = HairParams::standard(hairstyle.unwrap_or(style));
+        Self { hair_style, skin, lips, hair, iris, noise_offset, beard: 0.0, brow_scale: 1.0 }
     }
 
     /// The albedo of `material` at the canonical (rest-pose) point `p`.
@@ -134,8 +113,12 @@ impl Appearance {
         // Lips blend in softly (the lip faces also use the lip material).
         let lip = lip_mask(p, lm);
         c = c.lerp(self.lips, lip);
+        if self.beard > 0.0 {
+            c = c.lerp(self.hair * 0.6, self.beard * beard_mask(p, lm) * (0.55 + 0.45 * fine.abs() * 2.0));
+        }
         // Brows.
-        let brow = brow_mask(p, lm) * (0.65 + 0.35 * value_noise(Vec3::new(p.x * 3000.0, p.y * 600.0, 0.0)));
+        let brow =
+            brow_mask(p, lm, self.brow_scale) * (0.65 + 0.35 * value_noise(Vec3::new(p.x * 3000.0, p.y * 600.0, 0.0)));
         c = c.lerp(self.hair * 0.7, brow.clamp(0.0, 1.0));
         // Eyelid crease, lash lines and socket shading.
         for e in &lm.eye_centres {
@@ -200,15 +183,23 @@ fn lip_mask(p: Vec3, lm: &Landmarks) -> f32 {
     (1.0 - smoothstep(0.82, 1.0, r)) * smoothstep(0.05, 0.07, p.z)
 }
 
-/// How much `p` lies on an eyebrow (0–1).
-fn brow_mask(p: Vec3, lm: &Landmarks) -> f32 {
+/// How much `p` lies in the beard area (0–1): jaw, chin, upper lip and the lower cheeks, clear of the lips.
+fn beard_mask(p: Vec3, lm: &Landmarks) -> f32 {
+    let below_cheeks = 1.0 - smoothstep(lm.mouth_y + 0.012, lm.mouth_y + 0.03, p.y);
+    let above_neck = smoothstep(lm.chin.y - 0.035, lm.chin.y - 0.01, p.y);
+    let front = smoothstep(-0.01, 0.03, p.z);
+    below_cheeks * above_neck * front * (1.0 - lip_mask(p, lm))
+}
+
+/// How much `p` lies on an eyebrow (0–1); `scale` widens or narrows the brow.
+fn brow_mask(p: Vec3, lm: &Landmarks, scale: f32) -> f32 {
     let e = lm.eye_centres[0];
     let u = (p.x.abs() - (e.x - 0.020)) / 0.040; // 0 at the inner end, 1 at the tail
     if !(0.0..=1.0).contains(&u) || p.z < 0.055 {
         return 0.0;
     }
     let centre = e.y + 0.0165 + 0.006 * (u * std::f32::consts::PI * 0.85).sin();
-    let half = 0.0038 * (1.0 - 0.6 * u) + 0.001;
+    let half = (0.0038 * (1.0 - 0.6 * u) + 0.001) * scale;
     let across = (p.y - centre).abs() / half;
     (1.0 - smoothstep(0.6, 1.0, across)) * smoothstep(0.0, 0.08, u) * (1.0 - smoothstep(0.85, 1.0, u))
 }
@@ -226,60 +217,6 @@ pub fn material_of(region: Region, hair: bool, eye: Option<usize>) -> Material {
         Region::MouthInterior => Material::Mouth,
         _ => Material::Skin,
     }
-}
-
-/// Radial hair thickness (metres, negative = sunk under the skin) at skin point `p` with ray direction `d`, and
-/// the hair-curtain distance along the ray for long styles.
-pub fn hair_offset(style: Hairstyle, p: Vec3, d: Vec3, r: f32, lm: &Landmarks) -> f32 {
-    let ax = p.x.abs();
-    let (nape, over_ears, top, sides) = match style {
-        Hairstyle::Buzz => (-0.050, 0.032, 0.0025, 0.002),
-        Hairstyle::Short => (-0.060, 0.030, 0.010, 0.006),
-        Hairstyle::Bob => (-0.085, -0.060, 0.016, 0.016),
-        Hairstyle::Long => (-0.090, -0.070, 0.015, 0.014),
-    };
-    // The hairline: forehead in front, down over the temples, the ears (or above them), and the nape at the back.
-    let front_line = 0.072 - 0.026 * smoothstep(0.025, 0.062, ax);
-    let side_line = if ax > 0.055 { over_ears } else { front_line };
-    let front_w = smoothstep(-0.015, 0.035, p.z);
-    let line_front = front_line.min(side_line);
-    let side_w = smoothstep(0.045, 0.065, ax) * (1.0 - smoothstep(0.02, 0.05, p.z));
-    let mut line = nape + (line_front - nape) * front_w;
-    line = line + (side_line.max(nape) - line) * side_w * (1.0 - front_w * 0.3);
-    // Keep the face clear.
-    let face = smoothstep(0.030, 0.050, p.z) * (1.0 - smoothstep(0.058, 0.074, p.y));
-    let c = smoothstep(-0.004, 0.004, p.y - line) * (1.0 - face);
-    let thickness = sides + (top - sides) * smoothstep(0.0, 0.09, p.y);
-    let mut h = c * thickness - (1.0 - c) * 0.004;
-    if matches!(style, Hairstyle::Long | Hairstyle::Bob) {
-        let (rx, rz, end) = if style == Hairstyle::Long { (0.088, 0.104, -0.19) } else { (0.087, 0.100, -0.082) };
-        let dz = d.z;
-        let horiz = ((d.x / rx).powi(2) + (dz / rz).powi(2)).sqrt();
-        if horiz > 1e-4 && d.y < 0.2 {
-            let t = 1.0 / horiz;
-            let y = lm.ray_origin.y + d.y * t;
-            let behind = 1.0 - smoothstep(-0.005, 0.03, lm.ray_origin.z + dz * t);
-            let length = smoothstep(end - 0.002, end + 0.012, y);
-            let weight = behind * length;
-            if weight > 0.0 {
-                h = h.max(weight * (t - r) - (1.0 - weight) * 0.004);
-            }
-        }
-    }
-    h
-}
-
-/// Rest-pose hair-shell vertex positions, one per skin vertex.
-pub fn hair_shell(head: &ProceduralHead, style: Hairstyle) -> Vec<Vec3> {
-    let lm = &head.landmarks;
-    (0..head.num_skin_vertices)
-        .map(|i| {
-            let p = Vec3::from(head.arrays.v_template[i]);
-            let d = head.directions[i];
-            let r = (p - lm.ray_origin).length();
-            lm.ray_origin + d * (r + hair_offset(style, p, d, r, lm))
-        })
-        .collect()
 }
 
 /// Fixed studio lighting of a surface point: albedo, unit normal, unit direction to the eye.

@@ -8,8 +8,6 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use indicatif::{ProgressBar, ProgressStyle};
-
 use super::resources::TrainingHistory;
 use super::stage::{is_done, mark_done, stage_dir, StageContext, StageOutcome};
 use crate::avatar::checkpoint::{load_latest, write_checkpoint};
@@ -68,7 +66,7 @@ pub fn run_training_stage(
     if ctx.progress && resumed_from.is_some() {
         eprintln!("{}: resuming at iteration {}", spec.stage, trainer.step_count());
     }
-    let bar = progress_bar(ctx.progress, spec.stage, trainer.iterations(), trainer.step_count());
+    let bar = crate::progress::bar(ctx.progress, spec.stage, trainer.iterations(), trainer.step_count());
     let (start, first_step) = (Instant::now(), trainer.step_count());
     while !trainer.finished() {
         let report = trainer.step();
@@ -170,17 +168,4 @@ fn finish_stage(
         );
     }
     Ok(())
-}
-
-fn progress_bar(show: bool, stage: &'static str, len: u64, pos: u64) -> ProgressBar {
-    if !show {
-        return ProgressBar::hidden();
-    }
-    let bar = ProgressBar::new(len);
-    let style = ProgressStyle::with_template("{prefix} {bar:30} {pos}/{len} [{elapsed_precise} < {eta_precise}] {msg}")
-        .unwrap_or_else(|_| ProgressStyle::default_bar());
-    bar.set_style(style);
-    bar.set_prefix(stage);
-    bar.set_position(pos);
-    bar
 }

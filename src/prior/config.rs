@@ -185,6 +185,45 @@ impl RenderSettings {
     }
 }
 
+impl RenderSettings {
+    /// The file metadata [`RenderSettings::from_metadata`] (and [`super::Architecture::from_shapes`]) read back to
+    /// these settings and `arch`'s metadata-only sizes, under PanoHead's key names.
+    pub fn to_metadata(&self, arch: &super::Architecture) -> HashMap<String, String> {
+        let noise = match self.sr_noise_mode {
+            NoiseMode::Random => "random",
+            NoiseMode::Const => "const",
+            NoiseMode::None => "none",
+        };
+        let rendering = serde_json::json!({
+            "depth_resolution": self.depth_resolution,
+            "depth_resolution_importance": self.depth_resolution_importance,
+            "ray_start": self.ray_start,
+            "ray_end": self.ray_end,
+            "box_warp": self.box_warp,
+            "triplane_crop": self.triplane_crop,
+            "c_scale": self.c_scale,
+            "c_gen_conditioning_zero": self.c_gen_conditioning_zero,
+            "decoder_lr_mul": self.decoder_lr_mul,
+            "sr_antialias": self.sr_antialias,
+            "superresolution_noise_mode": noise,
+            "sr_conv_clamp": self.sr_conv_clamp,
+            "sr_inplace_alias": self.sr_inplace_alias,
+            "white_back": self.white_back,
+            "avg_camera_radius": self.avg_camera_radius,
+            "avg_camera_pivot": self.avg_camera_pivot,
+        });
+        let init = serde_json::json!({
+            "sr_input_resolution": arch.sr_input_resolution,
+            "mapping_kwargs": { "lr_multiplier": arch.mapping_lr_mul },
+        });
+        HashMap::from([
+            ("rendering_kwargs".to_string(), rendering.to_string()),
+            ("init_kwargs".to_string(), init.to_string()),
+            ("neural_rendering_resolution".to_string(), self.neural_rendering_resolution.to_string()),
+        ])
+    }
+}
+
 fn as_f64(v: &Value) -> Option<f64> {
     match v {
         Value::Number(n) => n.as_f64(),

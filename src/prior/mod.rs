@@ -5,8 +5,8 @@
 //! "skip" backbone that writes a 3 × 32 × 3 tri-grid ([`synthesis`], [`layers`]), our differentiable tri-grid sampler
 //! ([`trigrid`]), the OSG decoder ([`decoder`]), the importance renderer in a stochastic and a deterministic mode
 //! ([`renderer`]), the background network ([`background`]), the raw ToRGB and the super-resolution stage
-//! ([`superres`]). [`generator::Generator`] ties them into PanoHead's `mapping` / `synthesis`; [`weights`] reads and
-//! validates the safetensors file, [`camera`] holds PanoHead's camera conventions. Everything runs on the CPU
+//! ([`superres`]). [`generator::Generator`] ties them into PanoHead's `mapping` / `synthesis`; [`weights`] reads,
+//! validates and writes the safetensors file, [`named`] reaches every tensor by its PanoHead name, [`camera`] holds PanoHead's camera conventions. Everything runs on the CPU
 //! backends and on wgpu inside one autodiff graph, so inversion can optimise w and all weights together.
 
 pub mod background;
@@ -17,11 +17,14 @@ pub mod decoder;
 pub mod generator;
 pub mod layers;
 pub mod mapping;
+pub mod named;
 pub mod optim;
 pub mod renderer;
 pub mod resize;
+pub mod shape;
 pub mod superres;
 pub mod synthesis;
+pub mod train;
 pub mod trigrid;
 mod trigrid_gpu;
 pub mod weights;

@@ -3,6 +3,8 @@
 //! burn's `optim` feature is not enabled in this crate, so Adam is implemented here with a [`ModuleMapper`]: for each
 //! parameter with a gradient, m ← β₁m + (1 − β₁)g, v ← β₂v + (1 − β₂)g², x ← x − lr·m̂/(√v̂ + ε) on the inner
 //! (non-autodiff) tensors, then the parameter is lifted back with gradients required, as burn's own optimisers do.
+//! Moments are keyed by the parameter's PanoHead name when [`Adam::name_parameters`] was given them (ids are new in
+//! every process, names are not), so [`Adam::export`] / [`Adam::import`] carry the state through a checkpoint.
 
 use std::collections::HashMap;
 
@@ -21,6 +23,16 @@ pub struct Adam {
     pub eps: f32,
     step: i32,
     moments: HashMap<String, (Tensor<1>, Tensor<1>)>,
+    names: HashMap<ParamId, String>,
+}
+
+/// Adam's state on the host: the step count and each moment pair by key.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AdamState {
+    /// Steps taken.
+    pub step: i32,
+    /// Key → (m, v), flattened.
+    pub moments: std::collections::BTreeMap<String, (Vec<f32>, Vec<f32>)>,
 }
 
 impl Default for Adam {
@@ -32,7 +44,42 @@ impl Default for Adam {
 impl Adam {
     /// Adam with PanoHead's PTI betas (0.9, 0.999) and ε = 1e−8.
     pub fn new() -> Self {
-        Self { beta1: 0.9, beta2: 0.999, eps: 1e-8, step: 0, moments: HashMap::new() }
+        Self { beta1: 0.9, beta2: 0.999, eps: 1e-8, step: 0, moments: HashMap::new(), names: HashMap::new() }
+    }
+
+    /// Adam with the given betas.
+    pub fn with_betas(beta1: f32, beta2: f32) -> Self {
+        Self { beta1, beta2, ..Self::new() }
+    }
+
+    /// Keys the moments of these parameters by name (see [`crate::prior::Generator::parameter_names`]).
+    pub fn name_parameters(&mut self, names: impl IntoIterator<Item = (ParamId, String)>) {
+        self.names.extend(names);
+    }
+
+    /// Steps taken so far.
+    pub fn steps(&self) -> i32 {
+        self.step
+    }
+
+    /// The state on the host (moments sorted by key).
+    pub fn export(&self) -> AdamState {
+        let host = |t: &Tensor<1>| t.clone().try_into_vec_as::<f32>().expect("f32 moments");
+        let moments = self.moments.iter().map(|(k, (m, v))| (k.clone(), (host(m), host(v)))).collect();
+        AdamState { step: self.step, moments }
+    }
+
+    /// Restores a state written by [`Adam::export`] onto `device`.
+    pub fn import(&mut self, state: &AdamState, device: &Device) {
+        self.step = state.step;
+        self.moments = state
+            .moments
+            .iter()
+            .map(|(k, (m, v))| {
+                let t = |x: &Vec<f32>| Tensor::<1>::from_data(TensorData::new(x.clone(), [x.len()]), device).inner();
+                (k.clone(), (t(m), t(v)))
+            })
+            .collect();
     }
 
     /// Counts one optimisation step (call once per step, before the updates of that step).
@@ -87,8 +134,9 @@ impl ModuleMapper for AdamMapper<'_> {
         let id: ParamId = param.id;
         let Some(g) = param.val().grad(self.grads) else { return param };
         let (adam, lr) = (&mut *self.adam, self.lr);
+        let key = adam.names.get(&id).cloned().unwrap_or_else(|| format!("param:{}", id.val()));
         param.map(|x| {
-            let updated = adam.update(format!("param:{}", id.val()), x.inner(), g, lr);
+            let updated = adam.update(key, x.inner(), g, lr);
             Tensor::from_inner(updated).require_grad()
         })
     }

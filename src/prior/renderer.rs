@@ -205,6 +205,8 @@ pub fn render_chunked(
     let c = decoder.fc0.weight.val().dims()[1];
     let d = ch / (3 * c);
     let planes = planes.reshape([n * 3, c, d, h, w]);
+    // Rendered colour features (the decoder's outputs after the density), not the plane features.
+    let cf = decoder.fc1.weight.val().dims()[0] - 1;
     let device = planes.device();
     let res = job.resolution;
     let r = res * res;
@@ -225,7 +227,7 @@ pub fn render_chunked(
         let (sig_c, feat_c) = run_model(&planes, decoder, &sub_rays(k0, k1), &t, sc, s, &device);
         let coarse_t = host_tensor(&t, [n, rc, sc, 1], &device);
         let (_, _, w_coarse) = march(
-            feat_c.clone().reshape([n, rc, sc, c]),
+            feat_c.clone().reshape([n, rc, sc, cf]),
             sig_c.clone().reshape([n, rc, sc, 1]),
             (0.0, 0.0),
             coarse_t,
@@ -264,9 +266,9 @@ pub fn render_chunked(
         let (sig_f, feat_f) = run_model(&planes, decoder, &sub_rays(k0, k1), &tf, sf, s, &device);
         let (all_depths, order) = merge_sorted(&tc, &tf, n * rc, sc, sf);
         let idx = Tensor::<1, Int>::from_data(TensorData::new(order, [n * rc * st]), &device);
-        let feats = Tensor::cat(vec![feat_c.reshape([n * rc, sc, c]), feat_f.reshape([n * rc, sf, c])], 1)
-            .reshape([n * rc * st, c]);
-        let feats = select_rows(feats, idx.clone()).reshape([n, rc, st, c]);
+        let feats = Tensor::cat(vec![feat_c.reshape([n * rc, sc, cf]), feat_f.reshape([n * rc, sf, cf])], 1)
+            .reshape([n * rc * st, cf]);
+        let feats = select_rows(feats, idx.clone()).reshape([n, rc, st, cf]);
         let sigmas = Tensor::cat(vec![sig_c.reshape([n * rc, sc, 1]), sig_f.reshape([n * rc, sf, 1])], 1)
             .reshape([n * rc * st, 1]);
         let sigmas = select_rows(sigmas, idx).reshape([n, rc, st, 1]);

@@ -38,7 +38,7 @@ pub(super) fn write_subject(
     let front = rig::front_rig(cfg.scale);
     let back = rig::back_rig(cfg.back_views, cfg.scale);
     let jobs = make_jobs(cfg.timesteps, &front, &back);
-    let bar = progress_bar(cfg.progress, jobs.len());
+    let bar = crate::progress::bar(cfg.progress, "rendering", jobs.len() as u64, 0);
     jobs.par_iter().try_for_each(|job| -> anyhow::Result<()> {
         save_view(out_dir, job, &render(job))?;
         bar.inc(1);
@@ -194,15 +194,4 @@ fn write_metadata(
     let path = out_dir.join("capture.json");
     std::fs::write(&path, serde_json::to_string_pretty(&meta)?)
         .with_context(|| format!("cannot write {}", path.display()))
-}
-
-fn progress_bar(show: bool, len: usize) -> indicatif::ProgressBar {
-    if !show {
-        return indicatif::ProgressBar::hidden();
-    }
-    let bar = indicatif::ProgressBar::new(len as u64);
-    if let Ok(style) = indicatif::ProgressStyle::with_template("rendering {bar:40} {pos}/{len} views ({eta})") {
-        bar.set_style(style);
-    }
-    bar
 }

@@ -11,13 +11,14 @@
 //! The submodules follow the data flow: `file` reads the safetensors file (prefix, metadata, dtype conversion to
 //! f32), `architecture` describes the generator's shapes (the released configuration, or read from a file),
 //! `keys` lists the state-dict tensors an architecture needs, `validate` checks a file against them and the parts
-//! against each other, and `random` initialises weights for any architecture.
+//! against each other, and `random` initialises weights for any architecture and `write` saves a map back to a file.
 
 mod architecture;
 mod file;
 mod keys;
 mod random;
 mod validate;
+mod write;
 
 pub use architecture::{is_buffer, Architecture, SrBlockArch, SynthesisArch};
 pub use file::{metadata_json, HostTensor, WeightMap, FIXTURE_PARAM_PREFIX};
