@@ -8,6 +8,7 @@
 //!
 //! Modules follow the architecture: [`splat`] renders Gaussians, [`head`] is the parametric head model, [`avatar`]
 //! binds and trains Gaussians on it, [`pipeline`] runs the stages of a fit, [`prior`] is the tri-plane generator,
+//! [`ssg`] is the subject-specific generator (inversion engine and the GCFSR refiner),
 //! [`data`] reads and writes datasets, [`metrics`] scores images, [`cli`] is the command line; [`files`] writes
 //! outputs atomically, [`error`] classifies errors for exit codes and [`failpoint`] lets tests crash the process.
 //! [`wgsl`] launches the hand-written WGSL passes of the renderer and the generator, and [`bench_util`] holds what
@@ -26,5 +27,6 @@ pub mod metrics;
 pub mod pipeline;
 pub mod prior;
 pub mod splat;
+pub mod ssg;
 pub mod tensor_ops;
 pub mod wgsl;

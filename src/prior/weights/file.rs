@@ -1,5 +1,5 @@
 //! Reading a weights file: the safetensors tensors (behind the fixtures' `param.` prefix or not) converted from
-//! f32, f64, f16 or bf16 to f32, and the metadata strings with their JSON values.
+//! f32, f64, f16, bf16 or u8 to f32, and the metadata strings with their JSON values.
 
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
@@ -93,6 +93,7 @@ fn decode_f32(dtype: safetensors::Dtype, bytes: &[u8]) -> Option<Vec<f32>> {
         Dtype::BF16 => Some(
             bytes.chunks_exact(2).map(|b| f32::from_bits((u16::from_le_bytes([b[0], b[1]]) as u32) << 16)).collect(),
         ),
+        Dtype::U8 => Some(bytes.iter().map(|&b| b as f32).collect()),
         _ => None,
     }
 }
