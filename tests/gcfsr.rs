@@ -18,12 +18,17 @@ use avatarback::ssg::gcfsr::{imresize, Gcfsr, GcfsrConfig, GcfsrError, GcfsrKind
 use burn::prelude::*;
 use burn::tensor::TensorData;
 
-/// Forward tolerance (output, latent, every block, loss) on flex and ndarray: max |got − want| ≤ OUT_TOL ·
-/// max(1, max |want|). The README of the fixtures requires 1e-4; flex reaches ≤ 1e-6 (see the report printed).
+/// Forward tolerance (output, latent, every block) on flex and ndarray: max |got − want| ≤ OUT_TOL ·
+/// max(1, max |want|). The fixture README requires 1e-4. Measured over both files: flex ≤ 7.9e-7, ndarray ≤ 1.2e-6.
 const OUT_TOL: f32 = 1e-5;
-/// Gradient tolerance on flex and ndarray (PyTorch's own float32 run is within 2.6e-6 of these float64 references).
+/// Gradient tolerance on flex and ndarray (PyTorch's own float32 run is within 2.6e-6 of these float64
+/// references). Measured: flex ≤ 2.0e-6, ndarray ≤ 1.8e-6.
 const GRAD_TOL: f32 = 1e-5;
-/// Tolerance on wgpu (forward and gradients): the fixture README's bound for other reduction orders.
+/// Tolerance of the scalar loss Σ image·R relative to |loss|: 12288 products of magnitude ~1 cancel to about 5, which
+/// magnifies summation-order rounding. Measured: flex 4.8e-6, ndarray 8.4e-6, wgpu (lavapipe) 1.5e-5.
+const LOSS_TOL: f32 = 1e-4;
+/// Tolerance on wgpu (tensors and gradients): the fixture README's bound, which leaves room for GPU reduction
+/// orders. Measured on lavapipe: forward ≤ 1.2e-6, gradients ≤ 2.3e-6.
 const WGPU_TOL: f32 = 1e-4;
 /// Preprocessing tolerance, absolute, on values in \[0, 1\] (the fixture README's bound).
 const PREP_TOL: f32 = 1e-5;
@@ -154,7 +159,9 @@ fn forward_matches(f: &Fixture, device: &Device, tol: f32) -> f32 {
         worst = worst.max(assert_close(name, &host(got.1.clone()), &f.get(name).data, tol));
     }
     assert_eq!(stored.len(), blocks.len(), "every block output is stored in the fixture");
-    worst.max(assert_close("out.loss", &host(loss(&out, f, device)), &f.get("out.loss").data, tol))
+    let l = assert_close("out.loss", &host(loss(&out, f, device)), &f.get("out.loss").data, LOSS_TOL);
+    eprintln!("  worst tensor ratio {worst:.3e}, loss ratio {l:.3e}");
+    worst
 }
 
 fn gradients_match(f: &Fixture, device: &Device, tol: f32) -> f32 {
@@ -382,7 +389,7 @@ fn seeded_noise_repeats_and_batch_samples_are_independent() {
         let config = small_config(kind);
         // GCFSR starts its noise strengths at 0; give them a value so that the noise shows.
         let mut weights = avatarback::ssg::gcfsr::init::random_weights(&config, 1);
-        for (name, t) in weights.tensors.iter_mut() {
+        for (name, t) in &mut weights.tensors {
             if t.shape == [1] && name.starts_with("style_conv") {
                 t.data = vec![0.5];
             }
@@ -413,7 +420,7 @@ fn forward_rejects_arguments_that_do_not_fit() {
     let g = Gcfsr::random(&c, 1, &device).unwrap();
     let x = random_input(&c, 1, &device);
     let seeded = GcfsrNoise::Seeded(0);
-    let err = |r: Result<GcfsrOutput, GcfsrError>| r.err().expect("an error");
+    let err = |r: Result<GcfsrOutput, GcfsrError>| r.expect_err("an error");
     assert_eq!(err(g.forward(x.clone(), None, &seeded)), GcfsrError::MissingInSize);
     let wrong = Tensor::<2>::zeros([1, 2], &device);
     assert!(matches!(err(g.forward(x.clone(), Some(wrong), &seeded)), GcfsrError::InSizeShape { .. }));
@@ -449,7 +456,7 @@ fn write_weights(path: &Path, tensors: &BTreeMap<String, HostTensor>, metadata: 
 
 /// The [`InputError`] in a load failure, checked to name `path` and to mention `needle`.
 fn assert_input_error(result: anyhow::Result<Gcfsr>, path: &Path, needle: &str) {
-    let err = result.err().expect("loading fails");
+    let err = result.expect_err("loading fails");
     let input = err.chain().find_map(|e| e.downcast_ref::<InputError>()).unwrap_or_else(|| panic!("{err:#}"));
     assert_eq!(input.path, path, "{err:#}");
     assert!(input.msg.contains(needle), "{err:#} should mention {needle}");
@@ -654,7 +661,7 @@ fn bench_forward_and_backward() {
             host(out.image);
         });
         let bwd = time_it(&|| {
-            let xa = x.clone().to_device(&ad).require_grad();
+            let xa = Tensor::<4>::from_data(x.to_data(), &ad).require_grad();
             let out = ga.forward(xa.clone(), cond(&config, 1, &ad), &GcfsrNoise::Seeded(0)).unwrap();
             let grads = out.image.sum().backward();
             host(xa.grad(&grads).unwrap());

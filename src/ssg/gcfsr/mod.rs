@@ -7,7 +7,7 @@
 //! resolution is scaled and shifted by a condition computed in the encoder. The files follow the data flow:
 //! [`config`] reads the architecture off the shapes, [`conv`] and [`modulated`] hold the blocks, [`model`] the
 //! network, `encoder` / `decoder` / [`forward`] the forward pass, [`noise`] the StyleConv noise, [`io`] the
-//! weight files, [`init`] random initialisation, [`params`] parameters by name, and [`imresize`] / [`preprocess`]
+//! weight files, [`init`] random initialisation, [`params`] parameters by name, and [`imresize`](mod@imresize) / [`preprocess`]
 //! the image preparation of GCFSR's inference scripts. The upstream code is `hejingwenhejingwen/GCFSR`
 //! (`basicsr/archs/gcfsr_arch.py`), reimplemented here from its description in `tests/fixtures/gcfsr/README.md`.
 
