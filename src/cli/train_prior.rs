@@ -14,7 +14,7 @@ use crate::prior::train::{read_run_config, train_prior, TrainPriorConfig, TrainP
 /// Arguments of `avatarback train-prior`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Config TOML (default: configs/prior.toml's settings, built in).
+    /// Config TOML (default: the embedded configs/prior.toml).
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Folder that receives run folders.
@@ -52,7 +52,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         None => {
             let cfg = match &args.config {
                 Some(path) => read_config(path)?,
-                None => TrainPriorConfig::default(),
+                None => TrainPriorConfig::builtin(),
             };
             let dir = args.out.join(&cfg.name);
             (cfg, dir)

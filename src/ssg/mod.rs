@@ -1,5 +1,10 @@
-//! The Subject-specific Generator: the multi-view inversion engine that turns the generator prior into a generator
-//! of this subject ([`invert`]).
+//! The Subject-specific Generator: the generator prior turned into a generator of this subject, and the refiner
+//! that sharpens its views.
+//!
+//! [`invert`] is the multi-view PTI engine (latent, then weights) on any set of views with cameras; [`heldout`]
+//! measures a prior by inverting held-out population subjects from their frontal rig; [`gcfsr`] is a port of
+//! GCFSR, the generative face super-resolution network used as the refiner of the pseudo back views.
 
+pub mod gcfsr;
 pub mod heldout;
 pub mod invert;

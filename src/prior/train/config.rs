@@ -33,6 +33,16 @@ pub struct TrainPriorConfig {
     pub loss: LossConfig,
 }
 
+/// `configs/prior.toml`, the shipped prior's recipe, embedded in the binary.
+pub const PRIOR_TOML: &str = include_str!("../../../configs/prior.toml");
+
+impl TrainPriorConfig {
+    /// The shipped prior's recipe (`configs/prior.toml`).
+    pub fn builtin() -> Self {
+        toml::from_str(PRIOR_TOML).expect("configs/prior.toml parses (checked by a test)")
+    }
+}
+
 impl Default for TrainPriorConfig {
     fn default() -> Self {
         Self {
@@ -101,5 +111,18 @@ pub struct LossConfig {
 impl Default for LossConfig {
     fn default() -> Self {
         Self { image_l1: 1.0, raw_l1: 0.5, mask_l1: 0.5, image_dssim: 0.2 }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_shipped_recipes_parse() {
+        let builtin = TrainPriorConfig::builtin();
+        assert_eq!(builtin.name, "prior");
+        let quick: TrainPriorConfig = toml::from_str(include_str!("../../../configs/prior_quick.toml")).unwrap();
+        assert!(quick.steps < builtin.steps / 10);
     }
 }
