@@ -7,13 +7,17 @@
 //! ([`renderer`]), the background network ([`background`]), the raw ToRGB and the super-resolution stage
 //! ([`superres`]). [`generator::Generator`] ties them into PanoHead's `mapping` / `synthesis`; [`weights`] reads and
 //! validates the safetensors file, [`camera`] holds PanoHead's camera conventions. Everything runs on the CPU
-//! backends and on wgpu inside one autodiff graph, so inversion can optimise w and all weights together.
+//! backends and on wgpu inside one autodiff graph, so inversion can optimise w and all weights together. For
+//! training, [`discriminator`] ports PanoHead's dual discriminator and [`gan_loss`] its GAN losses (logistic loss,
+//! R1 with lazy regularisation, blur fade).
 
 pub mod background;
 pub mod bench;
 pub mod camera;
 pub mod config;
 pub mod decoder;
+pub mod discriminator;
+pub mod gan_loss;
 pub mod generator;
 pub mod layers;
 pub mod mapping;
