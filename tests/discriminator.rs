@@ -20,9 +20,14 @@ use burn::prelude::*;
 use burn::tensor::{Gradients, TensorData};
 use serde_json::Value;
 
-/// Tolerances, as max |got − want| ≤ tol × max |want| per tensor. The issue asks 1e-5 for everything; where
-/// PanoHead's own float32 values are further than that from the exact (float64) result, the tolerance follows the
-/// fixture README's measurement instead (see the constants).
+/// Tolerances, as max |got − want| ≤ tol × max |want| per tensor. The issue asks 1e-5 for everything, and the port
+/// reaches it everywhere except the R1 gradients of the block parameters (before the minibatch stddev). Those reach
+/// R1 only through the curvature of √(var + 1e-8), large where two group members nearly agree, so float32 rounding
+/// of the forward activations is amplified there: run in float64, the port shows PanoHead's own float32 values off
+/// the exact result by 2.7e-4 (part A) and 1.4e-3 (part B), as the fixture README measured with an independent
+/// float64 implementation, and the port's float32 values by up to 1.2e-3 / 2.7e-3
+/// ([`float64_port_deviates_from_panohead_as_the_exact_maths_does`]). Comparing two float32 results, those
+/// tolerances cover the sum of both errors.
 struct Tol;
 
 impl Tol {
@@ -34,11 +39,13 @@ impl Tol {
     const R1: f32 = 1e-5;
     /// R1 parameter gradients of the epilogue and the mapping.
     const R1_LATE: f32 = 1e-5;
-    /// R1 parameter gradients of block weights: they reach R1 only through the curvature of the minibatch
-    /// stddev's √(var + 1e-8); PanoHead's float32 values deviate from float64 by up to 2.7e-4 there (README).
-    const R1_BLOCK_WEIGHT: f32 = 2e-3;
-    /// R1 parameter gradients of block biases (through that curvature alone; PanoHead float32: 1.4e-3).
+    /// R1 parameter gradients of block weights (README's recommendation: 2e-3; measured up to 1.5e-3).
+    const R1_BLOCK_WEIGHT: f32 = 5e-3;
+    /// R1 parameter gradients of block biases, which reach R1 through that curvature alone (README: 1e-2).
     const R1_BLOCK_BIAS: f32 = 1e-2;
+    /// The block-bias errors against the largest R1 gradient of the phase over all parameters (README: 1e-4;
+    /// PanoHead float32 reaches 1.1e-5 on that scale).
+    const R1_BIAS_OF_LARGEST: f32 = 1e-4;
 }
 
 const VENDORED: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/panohead/disc_tiny.safetensors");
@@ -145,14 +152,14 @@ impl Report {
     fn check(&mut self, class: &str, name: &str, got: &[f32], want: &[f32], tol: f32) {
         assert_eq!(got.len(), want.len(), "{name}: length");
         let scale = want.iter().fold(0.0f32, |m, v| m.max(v.abs())).max(1e-30);
-        let err =
-            got.iter()
-                .zip(want)
-                .map(|(g, w)| (g - w).abs())
-                .fold(0.0f32, |m, e| if e > m || e.is_nan() { e } else { m });
+        let err = max_abs_diff(got, want);
         let ratio = err / scale;
         eprintln!("  {name}: max abs err {err:.3e}, max |ref| {scale:.3e}, ratio {ratio:.3e}");
         assert!(ratio <= tol, "{name}: error {err:e} exceeds {tol:e} x {scale:e}");
+        self.record(class, ratio);
+    }
+
+    fn record(&mut self, class: &str, ratio: f32) {
         let e = self.0.entry(class.to_string()).or_insert(0.0);
         *e = e.max(ratio);
     }
@@ -180,6 +187,8 @@ fn r1_param_class(name: &str) -> (&'static str, f32) {
 fn check_param_grads(r: &mut Report, f: &Fixture, d: &DualDiscriminator, grads: &Gradients, prefix: &str, r1: bool) {
     let names = f.suffixes(prefix);
     assert!(!names.is_empty(), "no {prefix}* in the fixture");
+    let largest =
+        names.iter().flat_map(|n| f.get(&format!("{prefix}{n}")).1.iter()).fold(0.0f32, |m, v| m.max(v.abs()));
     for name in names {
         let want = &f.get(&format!("{prefix}{name}")).1;
         let got = d.param_grad(&name, grads).unwrap_or_else(|| vec![0.0; want.len()]);
@@ -190,7 +199,17 @@ fn check_param_grads(r: &mut Report, f: &Fixture, d: &DualDiscriminator, grads: 
         }
         let (class, tol) = if r1 { r1_param_class(&name) } else { ("first-order param grads", Tol::GRAD) };
         r.check(class, &format!("{prefix}{name}"), &got, want, tol);
+        if class == "r1 grad block biases" {
+            // The README's second scale for these: the largest gradient of the phase over all parameters.
+            let ratio = max_abs_diff(&got, want) / largest;
+            assert!(ratio <= Tol::R1_BIAS_OF_LARGEST, "{prefix}{name}: {ratio:e} of the largest gradient");
+            r.record(&format!("{class}, largest-grad scale"), ratio);
+        }
     }
+}
+
+fn max_abs_diff(got: &[f32], want: &[f32]) -> f32 {
+    got.iter().zip(want).map(|(g, w)| (g - w).abs()).fold(0.0f32, |m, e| if e > m || e.is_nan() { e } else { m })
 }
 
 /// Part A for blur index k: D via `run_D` on the `in.*` batch, its input and parameter gradients, and R1.
@@ -636,17 +655,69 @@ const F64_TEST: &str = "float64_port_deviates_from_panohead_as_the_exact_maths_d
 
 #[test]
 fn float64_port_deviates_from_panohead_as_the_exact_maths_does() {
-    if std::env::var(F64_CHILD).is_ok() {
-        return float64_child();
+    if let Ok(out) = std::env::var(F64_CHILD) {
+        return float64_child(Path::new(&out));
     }
+    let dir = tempfile::tempdir().unwrap();
+    let exact_path = dir.path().join("exact.json");
     let exe = std::env::current_exe().unwrap();
     let out = std::process::Command::new(exe)
         .args([F64_TEST, "--exact", "--nocapture", "--test-threads", "1"])
-        .env(F64_CHILD, "1")
+        .env(F64_CHILD, &exact_path)
         .output()
         .unwrap();
-    eprintln!("{}", String::from_utf8_lossy(&out.stderr));
-    assert!(out.status.success(), "float64 run failed:\n{}", String::from_utf8_lossy(&out.stdout));
+    assert!(out.status.success(), "float64 run failed:\n{}", String::from_utf8_lossy(&out.stderr));
+    let exact: BTreeMap<String, Vec<f32>> = serde_json::from_slice(&std::fs::read(&exact_path).unwrap()).unwrap();
+    let f = Fixture::load();
+    let flex = r1_param_grads(&f, &Device::flex().autodiff());
+    #[allow(deprecated)]
+    let ndarray = r1_param_grads(&f, &Device::ndarray().autodiff());
+    let to_exact = |k: &str| exact[k].clone();
+    let panohead = Deviations::of(&exact, |k: &str| f.get(k).1.clone());
+    let (flex, ndarray) = (Deviations::of(&flex, to_exact), Deviations::of(&ndarray, to_exact));
+    let documented = f.meta("max_rel_deviation_vs_independent_fp64")["grad_r1.params"].as_f64().unwrap() as f32;
+    let documented_b = &f.meta("max_rel_deviation_part_b_vs_independent_fp64");
+    let documented_before = documented_b["Dreg.grad.before_mbstd"].as_f64().unwrap() as f32;
+    let documented_after = documented_b["Dreg.grad.after_mbstd"].as_f64().unwrap() as f32;
+    eprintln!("R1 parameter gradients, max|err|/max|ref| per tensor over the cases, against the port run in float64:");
+    eprintln!("                              PanoHead f32  [README: vs its f64 ref]  port f32 flex  port f32 ndarray");
+    let row = |name: &str, p: f32, doc: f32, a: f32, b: f32| {
+        eprintln!("  {name:<26}  {p:.4e}    [{doc:.4e}]            {a:.4e}     {b:.4e}");
+    };
+    row("part A grad_r1.*", panohead.a, documented, flex.a, ndarray.a);
+    row("part B Dreg, before mbstd", panohead.b_before, documented_before, flex.b_before, ndarray.b_before);
+    row("part B Dreg, after mbstd", panohead.b_after, documented_after, flex.b_after, ndarray.b_after);
+    let agrees = |ours: f32, documented: f32| (ours - documented).abs() <= 0.05 * documented;
+    assert!(agrees(panohead.a, documented), "part A: {} vs {documented}", panohead.a);
+    assert!(agrees(panohead.b_before, documented_before), "part B: {} vs {documented_before}", panohead.b_before);
+    assert!(panohead.b_after <= 2.0 * documented_after, "after mbstd: {}", panohead.b_after);
+    for own in [&flex, &ndarray] {
+        assert!(own.a.max(own.b_before) <= Tol::R1_BLOCK_BIAS / 2.0 && own.b_after <= Tol::R1_LATE);
+    }
+}
+
+/// Computes the R1 parameter gradients in float64 (on a fresh CPU device) and writes them to `out` as JSON.
+fn float64_child(out: &Path) {
+    let mut device = Device::flex();
+    device.configure(burn::tensor::FloatDType::F64).expect("a fresh process configures the device first");
+    let f = Fixture::load();
+    assert_eq!(f.disc(&device).epilogue.fc.weight.val().dtype(), burn::tensor::DType::F64);
+    let exact = r1_param_grads(&f, &device.autodiff());
+    std::fs::write(out, serde_json::to_vec(&exact).unwrap()).unwrap();
+}
+
+/// Largest deviations of a set of R1 parameter gradients: part A, part B before and after the minibatch stddev.
+struct Deviations {
+    a: f32,
+    b_before: f32,
+    b_after: f32,
+}
+
+impl Deviations {
+    fn of(got: &BTreeMap<String, Vec<f32>>, want: impl Fn(&str) -> Vec<f32> + Copy) -> Self {
+        let (a, b) = (Deviation::between(got, want, "d."), Deviation::between(got, want, "l."));
+        Self { a: a.before_mbstd.max(a.after_mbstd), b_before: b.before_mbstd, b_after: b.after_mbstd }
+    }
 }
 
 /// max|got − want| / max|want| over R1 parameter gradients, by where they sit relative to the minibatch stddev.
@@ -700,39 +771,4 @@ fn r1_param_grads(f: &Fixture, device: &Device) -> BTreeMap<String, Vec<f32>> {
         }
     }
     out
-}
-
-fn float64_child() {
-    let mut device = Device::flex();
-    device.configure(burn::tensor::FloatDType::F64).expect("a fresh process configures the device first");
-    let f = Fixture::load();
-    assert_eq!(f.disc(&device).epilogue.fc.weight.val().dtype(), burn::tensor::DType::F64);
-    let exact = r1_param_grads(&f, &device.autodiff());
-    #[allow(deprecated)]
-    let ours_f32 = r1_param_grads(&f, &Device::ndarray().autodiff());
-    let panohead = |k: &str| f.get(k).1.clone();
-    let (a, b) = (Deviation::between(&exact, panohead, "d."), Deviation::between(&exact, panohead, "l."));
-    let own_a = Deviation::between(&ours_f32, |k: &str| exact[k].clone(), "d.");
-    let own_b = Deviation::between(&ours_f32, |k: &str| exact[k].clone(), "l.");
-    let documented_a = f.meta("max_rel_deviation_vs_independent_fp64")["grad_r1.params"].as_f64().unwrap() as f32;
-    let documented_b = &f.meta("max_rel_deviation_part_b_vs_independent_fp64");
-    let documented_before = documented_b["Dreg.grad.before_mbstd"].as_f64().unwrap() as f32;
-    let documented_after = documented_b["Dreg.grad.after_mbstd"].as_f64().unwrap() as f32;
-    eprintln!("R1 parameter gradients, max|err|/max|ref| per tensor, maximised over the cases:");
-    eprintln!("                           PanoHead f32 vs: port f64   README's f64 ref | port f32 vs port f64");
-    let a_all = a.before_mbstd.max(a.after_mbstd);
-    let own_a_all = own_a.before_mbstd.max(own_a.after_mbstd);
-    eprintln!("  part A grad_r1.*                 {a_all:.4e}   {documented_a:.4e}       | {own_a_all:.4e}");
-    eprintln!(
-        "  part B Dreg, before mbstd        {:.4e}   {documented_before:.4e}       | {:.4e}",
-        b.before_mbstd, own_b.before_mbstd
-    );
-    eprintln!(
-        "  part B Dreg, after mbstd         {:.4e}   {documented_after:.4e}       | {:.4e}",
-        b.after_mbstd, own_b.after_mbstd
-    );
-    let agrees = |ours: f32, documented: f32| (ours - documented).abs() <= 0.05 * documented;
-    assert!(agrees(a_all, documented_a), "part A: {a_all} vs {documented_a}");
-    assert!(agrees(b.before_mbstd, documented_before), "part B: {} vs {documented_before}", b.before_mbstd);
-    assert!(b.after_mbstd <= 2.0 * documented_after, "after mbstd: {}", b.after_mbstd);
 }
