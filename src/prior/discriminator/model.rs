@@ -88,6 +88,9 @@ impl DualDiscriminator {
 
     /// Logits [N, 1] of the images under camera labels c [N, c_dim] (PanoHead's `D(img, c)`; any blur is the
     /// loss's business, see [`crate::prior::gan_loss`]).
+    ///
+    /// # Panics
+    /// When N is not a multiple of the minibatch-stddev group min(4, N), as in PanoHead.
     pub fn forward(&self, input: &DiscInput, c: Tensor<2>) -> Tensor<2> {
         let x = self.blocks.iter().fold(input.assemble(), |x, b| b.forward(x));
         self.epilogue.forward(x, self.mapping.forward(c))
