@@ -6,14 +6,19 @@
 //! ([`trigrid`]), the OSG decoder ([`decoder`]), the importance renderer in a stochastic and a deterministic mode
 //! ([`renderer`]), the background network ([`background`]), the raw ToRGB and the super-resolution stage
 //! ([`superres`]). [`generator::Generator`] ties them into PanoHead's `mapping` / `synthesis`; [`weights`] reads,
-//! validates and writes the safetensors file, [`named`] reaches every tensor by its PanoHead name, [`camera`] holds PanoHead's camera conventions. Everything runs on the CPU
-//! backends and on wgpu inside one autodiff graph, so inversion can optimise w and all weights together.
+//! validates and writes the safetensors file, [`named`] reaches every tensor by its PanoHead name, [`camera`] holds
+//! PanoHead's camera conventions. Everything runs on the CPU backends and on wgpu inside one autodiff graph, so
+//! inversion can optimise w and all weights together. For training, [`shape`] sizes a generator for two CPU cores,
+//! [`train`] fits it to the procedural population as an auto-decoder, [`discriminator`] ports PanoHead's dual
+//! discriminator and [`gan_loss`] its GAN losses (logistic loss, R1 with lazy regularisation, blur fade).
 
 pub mod background;
 pub mod bench;
 pub mod camera;
 pub mod config;
 pub mod decoder;
+pub mod discriminator;
+pub mod gan_loss;
 pub mod generator;
 pub mod layers;
 pub mod mapping;
