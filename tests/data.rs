@@ -358,3 +358,37 @@ fn registration_of_a_bust_ignores_the_shoulders() {
     assert!((reg.translation[1] + 1.5).abs() < 0.02, "translation {:?}", reg.translation);
     assert!(reg.rms < reference.rms * 1.5 + 0.001, "head-region rms {} m (head alone: {})", reg.rms, reference.rms);
 }
+
+#[test]
+fn a_population_subject_can_be_captured_with_its_own_identity_and_hair() {
+    use avatarback::data::population::{PopulationSubject, SeedSplit};
+    let dir = tempfile::tempdir().unwrap();
+    let seed = SeedSplit::HeldOut.seed(2);
+    let a = avatarback::head::procedural::generated();
+    let subject = PopulationSubject::sample(seed, a.arrays.n_shape, a.arrays.n_expr);
+    let base = CaptureConfig {
+        scale: 0.06,
+        timesteps: 2,
+        test_timesteps: 1,
+        back_views: 1,
+        supersample: 1,
+        ..CaptureConfig::default()
+    };
+    let cfg = CaptureConfig { population_seed: Some(seed), ..base.clone() };
+    let out = dir.path().join("population");
+    let summary = make_procedural_subject(&cfg, &out).unwrap();
+    assert_eq!(summary.hairstyle, Some(subject.appearance.hair_style.style));
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("capture.json")).unwrap()).unwrap();
+    assert_eq!(meta["population_seed"].as_u64(), Some(seed));
+    // Its head-model parameters carry the subject's identity at every timestep.
+    let npz = avatarback::data::npy::read_npz(&out.join("flame_param/00000.npz")).unwrap();
+    let shape = npz["shape"].to_f32();
+    assert!(shape.iter().zip(&subject.params.shape).all(|(x, y)| (x - y).abs() < 1e-6), "{shape:?}");
+    // And the images differ from the capture of the same animation seed without it.
+    let other = dir.path().join("plain");
+    make_procedural_subject(&base, &other).unwrap();
+    let a = std::fs::read(out.join("images/00000_08.png")).unwrap();
+    let b = std::fs::read(other.join("images/00000_08.png")).unwrap();
+    assert_ne!(a, b);
+}

@@ -37,6 +37,10 @@ pub struct Args {
     /// Hairstyle (default: drawn from the seed).
     #[arg(long, value_enum)]
     pub hairstyle: Option<Hairstyle>,
+    /// Capture this population subject (appearance and identity; held-out seeds start at 1000000) instead of the
+    /// one `--seed` draws; `--seed` still draws the animation.
+    #[arg(long, conflicts_with = "mesh")]
+    pub population_seed: Option<u64>,
     /// Number of back views at azimuths 90°–270°.
     #[arg(long, default_value_t = 8)]
     pub back_views: usize,
@@ -62,6 +66,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         timesteps: args.timesteps,
         test_timesteps: args.test_timesteps,
         hairstyle: args.hairstyle,
+        population_seed: args.population_seed,
         back_views: args.back_views,
         supersample: args.supersample,
         progress: true,

@@ -20,6 +20,9 @@ pub struct CaptureConfig {
     pub test_timesteps: usize,
     /// Hairstyle; `None` draws one from the seed.
     pub hairstyle: Option<Hairstyle>,
+    /// Capture the population subject of this seed (its appearance and identity; `data::population`) instead of
+    /// the subject `seed` draws; `seed` still draws the animation. Held-out seeds are allowed (evaluation data).
+    pub population_seed: Option<u64>,
     /// Number of back views (azimuths 90°–270°).
     pub back_views: usize,
     /// Samples per pixel along each axis; 0 picks 3 below scale 0.5 and 2 otherwise.
@@ -36,6 +39,7 @@ impl Default for CaptureConfig {
             timesteps: 8,
             test_timesteps: 2,
             hairstyle: None,
+            population_seed: None,
             back_views: 8,
             supersample: 0,
             progress: false,

@@ -11,6 +11,7 @@ use super::config::{CaptureConfig, CaptureSummary};
 use super::jobs::Job;
 use super::write::{write_subject, Subject};
 use crate::data::appearance::Appearance;
+use crate::data::population::PopulationSubject;
 use crate::data::procedural_scene::ProceduralScene;
 use crate::head::procedural::generated;
 use crate::head::{FlameParams, ModelArrays};
@@ -20,18 +21,46 @@ pub fn make_procedural_subject(cfg: &CaptureConfig, out_dir: &Path) -> anyhow::R
     cfg.validate()?;
     let start = Instant::now();
     let head = generated();
-    let look = Appearance::from_seed(cfg.seed, cfg.hairstyle);
+    let (look, identity) = subject_of(cfg, &head.arrays);
     let scene = ProceduralScene::new(head, &look.hair_style);
-    let params = animate(cfg, &head.arrays);
+    let mut params = animate(cfg, &head.arrays);
+    if let Some(subject) = identity {
+        for p in &mut params {
+            p.shape.clone_from(&subject.params.shape);
+            for (e, base) in p.expr.iter_mut().zip(&subject.params.expr) {
+                *e += base;
+            }
+        }
+    }
     let posed = scene.pose(&params)?;
 
     let render = |job: &Job| scene.render(&job.camera, &posed[job.timestep], &look, head, cfg.samples(), [1.0; 3]);
-    let extra = serde_json::json!({ "head_model": "procedural", "hairstyle": look.hair_style.style });
+    let extra = serde_json::json!({
+        "head_model": "procedural",
+        "hairstyle": look.hair_style.style,
+        "hair": look.hair_style,
+        "population_seed": cfg.population_seed,
+    });
     let out = Subject { params: &params, num_vertices: head.arrays.num_vertices(), triangles: scene.num_faces() };
     let mut summary = write_subject(cfg, out_dir, &out, &render, extra)?;
     summary.hairstyle = Some(look.hair_style.style);
     summary.seconds = start.elapsed().as_secs_f64();
     Ok(summary)
+}
+
+/// The appearance to capture, and the population subject when the capture is of one.
+fn subject_of(cfg: &CaptureConfig, a: &ModelArrays) -> (Appearance, Option<PopulationSubject>) {
+    match cfg.population_seed {
+        Some(seed) => {
+            let subject = PopulationSubject::sample(seed, a.n_shape, a.n_expr);
+            let mut look = subject.appearance.clone();
+            if let Some(style) = cfg.hairstyle {
+                look.hair_style.style = style;
+            }
+            (look, Some(subject))
+        }
+        None => (Appearance::from_seed(cfg.seed, cfg.hairstyle), None),
+    }
 }
 
 /// Identity and per-timestep animation drawn from the seed.
