@@ -8,13 +8,14 @@
 //!
 //! Modules follow the architecture: [`splat`] renders Gaussians, [`head`] is the parametric head model, [`avatar`]
 //! binds and trains Gaussians on it, [`pipeline`] runs the stages of a fit, [`prior`] is the tri-plane generator,
-//! [`ssg`] turns it into the subject's generator (inversion and the GCFSR refiner),
+//! [`ssg`] turns it into the subject's generator (inversion and the GCFSR refiner), [`asa`] aligns the avatar with it,
 //! [`data`] reads and writes datasets, [`metrics`] scores images, [`cli`] is the command line; [`files`] writes
 //! outputs atomically, [`progress`] draws progress bars, [`error`] classifies errors for exit codes and
 //! [`failpoint`] lets tests crash the process.
 //! [`wgsl`] launches the hand-written WGSL passes of the renderer and the generator, and [`bench_util`] holds what
 //! the two benchmarks share.
 
+pub mod asa;
 pub mod avatar;
 pub mod bench_util;
 pub mod cli;

@@ -199,13 +199,30 @@ impl Avatar {
 
     /// Face frames of the posed mesh at `timestep`.
     pub fn frames(&self, head: &[Tensor<2>], timestep: usize) -> FaceFrames {
+        self.frames_mapped(head, timestep, &|v| v)
+    }
+
+    /// Face frames of the posed mesh at `timestep` after `map` moved its vertices \[V, 3\].
+    pub fn frames_mapped(&self, head: &[Tensor<2>], timestep: usize, map: VertexMap) -> FaceFrames {
         let vertices = self.head.forward_single(&self.head_params_at(head, timestep));
-        face_frames(vertices, self.faces_flat.clone())
+        face_frames(map(vertices), self.faces_flat.clone())
     }
 
     /// Renderer Gaussians at `timestep` from group values, and the face frames used.
     pub fn pose(&self, gaussians: &[Tensor<2>], head: &[Tensor<2>], timestep: usize) -> (Gaussians, FaceFrames) {
-        let frames = self.frames(head, timestep);
+        self.pose_mapped(gaussians, head, timestep, &|v| v)
+    }
+
+    /// [`Avatar::pose`] with the head-model vertices moved by `map` first (the Gaussians follow their triangles),
+    /// e.g. the adaptive spatial alignment's similarity.
+    pub fn pose_mapped(
+        &self,
+        gaussians: &[Tensor<2>],
+        head: &[Tensor<2>],
+        timestep: usize,
+        map: VertexMap,
+    ) -> (Gaussians, FaceFrames) {
+        let frames = self.frames_mapped(head, timestep, map);
         let pose = world_pose(
             &frames,
             self.binding_tensor.clone(),
@@ -233,6 +250,9 @@ impl Avatar {
         self.pose(&self.gaussian_values(), &self.head_values(), timestep).0
     }
 }
+
+/// A function of the posed head-model vertices \[V, 3\] (differentiable when its tensors are).
+pub type VertexMap<'a> = &'a dyn Fn(Tensor<2>) -> Tensor<2>;
 
 /// A binding as an Int tensor on `device`.
 fn binding_to_tensor(binding: &[u32], device: &Device) -> Tensor<1, Int> {

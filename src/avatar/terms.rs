@@ -13,6 +13,7 @@
 use burn::prelude::*;
 
 use super::config::LossTermSpec;
+use super::model::VertexMap;
 use super::optim::ParamGroup;
 use crate::splat::{render, Camera, Gaussians, RenderOptions, RenderOutput};
 
@@ -36,12 +37,25 @@ pub struct StepContext<'a> {
     pub options: &'a RenderOptions,
     /// Poses the avatar at another timestep, in the same graph.
     pub pose: &'a dyn Fn(usize) -> Gaussians,
+    /// Poses the avatar at a timestep with its head-model vertices moved by a map first, in the same graph.
+    pub pose_mapped: &'a dyn Fn(usize, VertexMap) -> Gaussians,
+    /// This iteration's head-model parameter groups (autodiff leaves when the head is fine-tuned), in the order of
+    /// `avatar::model::head_group`, each \[timesteps, k\].
+    pub head: &'a [Tensor<2>],
 }
 
 impl StepContext<'_> {
     /// Renders the avatar at `timestep` (this iteration's Gaussians when it is the current one) from `camera`.
     pub fn render_view(&self, timestep: usize, camera: &Camera) -> RenderOutput {
         let gaussians = if timestep == self.timestep { self.gaussians.clone() } else { (self.pose)(timestep) };
+        render(&gaussians, camera, self.background.clone(), self.options, None)
+    }
+}
+
+impl StepContext<'_> {
+    /// Renders the avatar at `timestep` with its vertices moved by `map`, from `camera`.
+    pub fn render_view_mapped(&self, timestep: usize, camera: &Camera, map: VertexMap) -> RenderOutput {
+        let gaussians = (self.pose_mapped)(timestep, map);
         render(&gaussians, camera, self.background.clone(), self.options, None)
     }
 }

@@ -1,20 +1,25 @@
 //! The registry of extra loss terms: builds the `[[extra_losses]]` of a config into [`LossTerm`]s, handing each
 //! kind the resources earlier stages produced (pseudo views, an alignment), not only its TOML options.
 //!
-//! Kinds: `alpha_coverage` (the avatar's mask term) and `pseudo_views` (L1 against the pseudo views of an earlier
-//! stage, one view per iteration in a fixed cycle). New kinds register in [`build_term`].
+//! Kinds: `alpha_coverage` (the avatar's mask term), `pseudo_views` (L1 against the pseudo views of an earlier
+//! stage, one view per iteration in a fixed cycle), `aligned_pseudo_views` (the same through ASA's learnable
+//! similarity, which the term trains; options `lr` (0.005), `min_lr` (0), `anneal_steps` (3000): Adam with cosine
+//! annealing, starting from an earlier stage's alignment or the identity) and `head_regulariser` (‖φ − φ_orig‖² on
+//! the fine-tuned head parameters, φ_orig = the avatar's values when the term is built). New kinds register in
+//! [`build_term`].
 
 use burn::prelude::*;
 
 use super::artifacts::PseudoViews;
 use super::resources::Resources;
+use crate::asa::{AlignedPseudoViewLoss, HeadRegulariser};
 use crate::avatar::config::LossTermSpec;
-use crate::avatar::terms::{AlphaCoverage, LossTerm, StepContext};
+use crate::avatar::terms::{AlphaCoverage, LossTerm, LrSchedule, StepContext};
 use crate::avatar::train::{background_color, View};
 use crate::metrics::l1_loss;
 
 /// Kinds this build knows.
-pub const KNOWN_TERMS: [&str; 2] = ["alpha_coverage", "pseudo_views"];
+pub const KNOWN_TERMS: [&str; 4] = ["alpha_coverage", "pseudo_views", "aligned_pseudo_views", "head_regulariser"];
 
 /// Why a loss term cannot be built.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -62,8 +67,57 @@ pub fn build_term(spec: &LossTermSpec, resources: &Resources) -> Result<Box<dyn 
                 .ok_or(TermError::MissingResource { kind: spec.kind.clone(), what: "pseudo views" })?;
             Ok(Box::new(PseudoViewLoss::new(spec, views, resources)?))
         }
+        "aligned_pseudo_views" => aligned_pseudo_views(spec, resources),
+        "head_regulariser" => {
+            if let Some(k) = spec.options.keys().next() {
+                return Err(TermError::BadOption(format!("head_regulariser: unknown option {k:?}")));
+            }
+            let avatar = resources
+                .avatar
+                .as_ref()
+                .ok_or(TermError::MissingResource { kind: spec.kind.clone(), what: "an avatar" })?;
+            Ok(Box::new(HeadRegulariser::new(spec.weight, avatar.head_values())))
+        }
         other => Err(TermError::UnknownKind { kind: other.to_string(), known: KNOWN_TERMS.join(", ") }),
     }
+}
+
+fn float_option(spec: &LossTermSpec, key: &str, default: f64) -> Result<f64, TermError> {
+    match spec.options.get(key) {
+        None => Ok(default),
+        Some(v) => {
+            v.as_float().or_else(|| v.as_integer().map(|i| i as f64)).filter(|x| x.is_finite() && *x >= 0.0).ok_or_else(
+                || TermError::BadOption(format!("{}: options.{key} must be a non-negative number", spec.kind)),
+            )
+        }
+    }
+}
+
+fn aligned_pseudo_views(spec: &LossTermSpec, resources: &Resources) -> Result<Box<dyn LossTerm>, TermError> {
+    let known = ["lr", "min_lr", "anneal_steps", "white_background"];
+    if let Some(k) = spec.options.keys().find(|k| !known.contains(&k.as_str())) {
+        return Err(TermError::BadOption(format!("aligned_pseudo_views: unknown option {k:?}")));
+    }
+    let pseudo = resources
+        .pseudo_views
+        .as_ref()
+        .filter(|p| !p.views.is_empty())
+        .ok_or(TermError::MissingResource { kind: spec.kind.clone(), what: "pseudo views" })?;
+    let white = match spec.options.get("white_background") {
+        None => true,
+        Some(v) => {
+            v.as_bool().ok_or(TermError::BadOption("aligned_pseudo_views: white_background is a bool".into()))?
+        }
+    };
+    let schedule = LrSchedule::Cosine {
+        lr: float_option(spec, "lr", 0.005)?,
+        min_lr: float_option(spec, "min_lr", 0.0)?,
+        steps: float_option(spec, "anneal_steps", 3000.0)? as u64,
+    };
+    let device = resources.avatar.as_ref().map_or_else(Device::flex, |a| a.head.device().clone());
+    let views = pseudo.to_views(&device, background_color(white));
+    let start = resources.alignment.unwrap_or_default();
+    Ok(Box::new(AlignedPseudoViewLoss::new(spec.weight, views, start, schedule, &device)))
 }
 
 /// L1 between the avatar rendered at a pseudo view's camera (and timestep) and the pseudo image; iteration k uses
@@ -128,7 +182,11 @@ mod tests {
         let missing = build_term(&spec("pseudo_views", ""), &none).err().unwrap();
         assert!(matches!(missing, TermError::MissingResource { what: "pseudo views", .. }), "{missing}");
         let kind = build_term(&spec("teleport", ""), &none).err().unwrap();
-        assert!(kind.to_string().contains("alpha_coverage, pseudo_views"), "{kind}");
+        assert!(kind.to_string().contains("alpha_coverage, pseudo_views, aligned_pseudo_views"), "{kind}");
+        let missing = build_term(&spec("aligned_pseudo_views", "lr = 0.01"), &none).err().unwrap();
+        assert!(matches!(missing, TermError::MissingResource { what: "pseudo views", .. }), "{missing}");
+        let missing = build_term(&spec("head_regulariser", ""), &none).err().unwrap();
+        assert!(matches!(missing, TermError::MissingResource { what: "an avatar", .. }), "{missing}");
         let nan = LossTermSpec { weight: f64::NAN, ..spec("alpha_coverage", "") };
         assert!(matches!(build_term(&nan, &none), Err(TermError::NonFiniteWeight(_))));
     }

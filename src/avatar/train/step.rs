@@ -8,7 +8,7 @@ use burn::tensor::Gradients;
 
 use super::report::{image_psnr, CurvePoint, StepReport};
 use super::Trainer;
-use crate::avatar::model::group;
+use crate::avatar::model::{group, VertexMap};
 use crate::avatar::schedule::{expon_lr, sh_degree_at};
 use crate::avatar::terms::StepContext;
 use crate::metrics::{dssim_loss, l1_loss};
@@ -48,6 +48,7 @@ impl Trainer {
         let mut loss = photometric + self.regularisers(&leaves.gaussians, visible.clone().autodiff());
         let avatar = &self.avatar;
         let pose = |t: usize| avatar.pose(&leaves.gaussians, &leaves.head, t).0;
+        let pose_mapped = |t: usize, map: VertexMap| avatar.pose_mapped(&leaves.gaussians, &leaves.head, t, map).0;
         let ctx = StepContext {
             step: it,
             timestep: view.timestep,
@@ -58,6 +59,8 @@ impl Trainer {
             background: &background,
             options: &opts,
             pose: &pose,
+            pose_mapped: &pose_mapped,
+            head: &leaves.head,
         };
         for (term, params) in self.terms.iter_mut().zip(&leaves.terms) {
             if let Some(l) = term.loss(&ctx, params) {
