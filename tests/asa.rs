@@ -76,8 +76,8 @@ fn views_through(tr: &Trainer, views: &[View], a: &Alignment) -> Vec<View> {
 fn aligned_loss(tr: &Trainer, view: &View, x: [[f32; 3]; 3], opts: &RenderOptions) -> (f64, Vec<[f32; 3]>) {
     let device = tr.avatar.head.device().clone().autodiff();
     let params: Vec<Tensor<2>> = x.iter().map(|v| row(*v, &device).require_grad()).collect();
-    let gaussians: Vec<Tensor<2>> = tr.avatar.gaussian_values().into_iter().map(|g| g.autodiff()).collect();
-    let head: Vec<Tensor<2>> = tr.avatar.head_values().into_iter().map(|g| g.autodiff()).collect();
+    let gaussians: Vec<Tensor<2>> = tr.avatar.gaussian_values().into_iter().map(Tensor::autodiff).collect();
+    let head: Vec<Tensor<2>> = tr.avatar.head_values().into_iter().map(Tensor::autodiff).collect();
     let avatar = &tr.avatar;
     let pose = |t: usize| avatar.pose(&gaussians, &head, t).0;
     let pose_mapped = |t: usize, map: VertexMap| avatar.pose_mapped(&gaussians, &head, t, map).0;
