@@ -21,7 +21,8 @@ pub struct FitConfig {
     pub name: String,
     /// Seed of every random choice (initial colours, camera order, split samples).
     pub seed: u64,
-    /// Stages, run in this order; each is resumable and writes under the run folder. Known: `reconstruct`.
+    /// Stages, run in this order; each is resumable and writes under the run folder. Known: `reconstruct`, `ssg`,
+    /// `synthesize`, `refine`.
     pub stages: Vec<String>,
     /// The procedural subject made when no `--data` is given (see `data::capture::CaptureConfig`).
     pub capture: CaptureConfig,
@@ -36,6 +37,9 @@ pub struct FitConfig {
     /// Extra supervision added to the training loss (see [`super::terms`]).
     #[serde(default)]
     pub extra_losses: Vec<LossTermSpec>,
+    /// The AvatarBack stages' settings (`ssg`, `synthesize`, `refine`).
+    #[serde(default)]
+    pub avatarback: crate::pipeline::avatarback::AvatarBackConfig,
 }
 
 /// The training recipe (docs/avatar.md §4). Iterations count from 1, as in GaussianAvatars.

@@ -49,12 +49,7 @@ pub fn export_outputs(
     let device = avatar.head.device().clone();
     let white = config.train.white_background;
     let background = Tensor::<1>::from_floats(background_color(white), &device);
-    let opts = RenderOptions {
-        near: config.render.near,
-        far: config.render.far,
-        sh_degree: config.train.sh_degree.min(final_sh_degree(config)),
-        ..RenderOptions::default()
-    };
+    let opts = final_render_options(config);
     // Back views are read only now, after all training.
     let back = load_back_views(data_dir, &device, white)?;
     let metrics = Metrics {
@@ -86,6 +81,16 @@ pub fn export_outputs(
 }
 
 /// The SH degree active at the end of training.
+/// Renderer options of a trained avatar: the config's near and far planes and the SH degree training ended with.
+pub fn final_render_options(config: &FitConfig) -> RenderOptions {
+    RenderOptions {
+        near: config.render.near,
+        far: config.render.far,
+        sh_degree: config.train.sh_degree.min(final_sh_degree(config)),
+        ..RenderOptions::default()
+    }
+}
+
 fn final_sh_degree(config: &FitConfig) -> u32 {
     crate::avatar::schedule::sh_degree_at(
         config.train.iterations,

@@ -67,12 +67,20 @@ pub struct UnknownStage {
 }
 
 /// Stage names this build knows.
-pub const KNOWN_STAGES: [&str; 1] = [super::reconstruct::NAME];
+pub const KNOWN_STAGES: [&str; 4] = [
+    super::reconstruct::NAME,
+    super::avatarback::ssg::NAME,
+    super::avatarback::synthesize::NAME,
+    super::avatarback::refine::NAME,
+];
 
 /// The stage registered under `name`.
 pub fn build_stage(name: &str) -> Result<Box<dyn Stage>, UnknownStage> {
     match name {
         super::reconstruct::NAME => Ok(Box::new(super::reconstruct::Reconstruct)),
+        super::avatarback::ssg::NAME => Ok(Box::new(super::avatarback::ssg::Ssg)),
+        super::avatarback::synthesize::NAME => Ok(Box::new(super::avatarback::synthesize::Synthesize)),
+        super::avatarback::refine::NAME => Ok(Box::new(super::avatarback::refine::Refine)),
         other => Err(UnknownStage { name: other.to_string(), known: KNOWN_STAGES.join(", ") }),
     }
 }

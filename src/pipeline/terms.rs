@@ -128,6 +128,11 @@ pub struct PseudoViewLoss {
 }
 
 impl PseudoViewLoss {
+    /// A term over prepared training views.
+    pub fn from_views(weight: f64, views: Vec<View>) -> Self {
+        Self { weight, views }
+    }
+
     fn new(spec: &LossTermSpec, pseudo: &PseudoViews, resources: &Resources) -> Result<Self, TermError> {
         if let Some(k) = spec.options.keys().find(|k| k.as_str() != "white_background") {
             return Err(TermError::BadOption(format!("pseudo_views: unknown option {k:?}")));

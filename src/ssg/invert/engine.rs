@@ -202,8 +202,8 @@ pub fn invert(
         }
     }
 
-    // Stage 2: the weights around the pivot.
-    let pivot = w.detach().expand([1, num_ws, wd]);
+    // Stage 2: the weights around the pivot (a leaf of its own: every step's backward consumes its graph).
+    let pivot = w.detach().expand([1, num_ws, wd]).detach();
     let mut g = g.set_require_grad(true);
     let mut adam = Adam::new();
     let mut plateau = Plateau { rule: &cfg.early_stop, best: f64::INFINITY, since: 0 };

@@ -1,0 +1,129 @@
+//! The `[avatarback]` section of a fit config: the generator prior and refiner, the frame between the avatar and
+//! the generator, and the settings of the `ssg`, `synthesize` and `refine` stages.
+
+use std::path::PathBuf;
+
+use crate::data::population::GeneratorFrame;
+use crate::ssg::invert::InvertConfig;
+
+/// Where the built-in prior is shipped.
+pub const BUILTIN_PRIOR: &str = "models/prior/generator.safetensors";
+
+/// Settings of the AvatarBack stages.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AvatarBackConfig {
+    /// Generator weights (PanoHead layout); default: the built-in prior.
+    pub prior: PathBuf,
+    /// Refiner weights (GCFSR layout) applied to the pseudo views; none = the generator's own super-resolution.
+    pub refiner: Option<PathBuf>,
+    /// Head-model → generator similarity (exact for the procedural head with the built-in prior).
+    pub frame: GeneratorFrame,
+    /// The hybrid inversion.
+    pub ssg: SsgConfig,
+    /// The pseudo back views.
+    pub synthesize: SynthesizeConfig,
+    /// The refinement with ASA.
+    pub refine: RefineConfig,
+}
+
+impl Default for AvatarBackConfig {
+    fn default() -> Self {
+        Self {
+            prior: PathBuf::from(BUILTIN_PRIOR),
+            refiner: None,
+            frame: GeneratorFrame::PROCEDURAL,
+            ssg: SsgConfig::default(),
+            synthesize: SynthesizeConfig::default(),
+            refine: RefineConfig::default(),
+        }
+    }
+}
+
+/// The `ssg` stage: which views the inversion fits.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SsgConfig {
+    /// Real frontal views of the first training timestep used (spread over the rig; 0 = none).
+    pub real_views: usize,
+    /// Azimuths (degrees) of the avatar renders added to the set (the hybrid part; empty = real views only).
+    pub hybrid_azimuths: Vec<f32>,
+    /// Elevation (degrees) of those renders.
+    pub hybrid_elevation: f32,
+    /// The inversion itself.
+    pub invert: InvertConfig,
+}
+
+impl Default for SsgConfig {
+    fn default() -> Self {
+        Self {
+            real_views: 8,
+            hybrid_azimuths: vec![-80.0, -70.0, 70.0, 80.0],
+            hybrid_elevation: 0.0,
+            invert: InvertConfig { latent: Default::default(), ..InvertConfig::default() },
+        }
+    }
+}
+
+/// The `synthesize` stage: the pseudo back views.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SynthesizeConfig {
+    /// First azimuth (degrees).
+    pub azimuth_from: f32,
+    /// Last azimuth (degrees, inclusive).
+    pub azimuth_to: f32,
+    /// Azimuth step (degrees).
+    pub azimuth_step: f32,
+    /// Elevations (degrees), each combined with every azimuth.
+    pub elevations: Vec<f32>,
+}
+
+impl Default for SynthesizeConfig {
+    fn default() -> Self {
+        Self { azimuth_from: 90.0, azimuth_to: 270.0, azimuth_step: 22.5, elevations: vec![0.0] }
+    }
+}
+
+impl SynthesizeConfig {
+    /// Every (azimuth, elevation) of the pseudo views.
+    pub fn angles(&self) -> Vec<(f32, f32)> {
+        let step = self.azimuth_step.max(1e-3);
+        let n = ((self.azimuth_to - self.azimuth_from) / step + 1e-4).floor().max(0.0) as usize + 1;
+        self.elevations.iter().flat_map(|&e| (0..n).map(move |i| (self.azimuth_from + step * i as f32, e))).collect()
+    }
+}
+
+/// The `refine` stage: real views with their GaussianAvatars losses plus the pseudo views through ASA.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RefineConfig {
+    /// Iterations.
+    pub iterations: u64,
+    /// Weight of the pseudo-view loss (the paper: 0.01).
+    pub pseudo_weight: f64,
+    /// Weight of the head regulariser ‖φ − φ_orig‖² (the paper: 0.5).
+    pub head_weight: f64,
+    /// Initial learning rate of s, r, t (Adam, cosine annealing to 0 over the stage; the paper: 0.005).
+    pub asa_lr: f64,
+    /// Learn the alignment (false: pseudo views rendered through the fixed frame only; the ablation).
+    pub asa: bool,
+}
+
+impl Default for RefineConfig {
+    fn default() -> Self {
+        Self { iterations: 600, pseudo_weight: 0.01, head_weight: 0.5, asa_lr: 0.005, asa: true }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn back_angles_cover_90_to_270() {
+        let a = SynthesizeConfig::default().angles();
+        assert_eq!(a.len(), 9);
+        assert_eq!((a[0].0, a[8].0), (90.0, 270.0));
+    }
+}

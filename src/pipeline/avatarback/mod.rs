@@ -1,0 +1,12 @@
+//! The AvatarBack stages of `fit` after `reconstruct`: [`ssg`] inverts the generator prior on the hybrid set of real
+//! views and avatar renders, [`synthesize`] makes the pseudo back views (optionally refined), [`refine`] continues
+//! the avatar's training with them through the adaptive spatial alignment. [`config`] is the `[avatarback]`
+//! section, [`frames`] ties the generator frame to the head's pose at a timestep.
+
+pub mod config;
+pub mod frames;
+pub mod refine;
+pub mod ssg;
+pub mod synthesize;
+
+pub use config::AvatarBackConfig;

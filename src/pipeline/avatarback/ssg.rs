@@ -1,0 +1,119 @@
+//! The `ssg` stage: the Subject-specific Generator. Inverts the generator prior on the hybrid set — real frontal
+//! views of the subject plus renders of the current avatar at novel views — with every camera in the generator
+//! frame, and hands the latent and the tuned generator to the next stage.
+//!
+//! Real views are resampled to the generator's framing (`ssg::invert::views::view_from_camera`); the avatar renders
+//! are made directly at generator cameras placed around the head at the first training timestep. The inversion is
+//! deterministic, so an interrupted stage simply runs again from the start; a completed one reloads its artifact.
+
+use std::path::Path;
+
+use burn::prelude::*;
+
+use super::frames::{label_camera, world_to_generator};
+use crate::avatar::train::View;
+use crate::avatar::Avatar;
+use crate::pipeline::artifacts::InvertedGenerator;
+use crate::pipeline::stage::{is_done, mark_done, stage_dir, Stage, StageContext, StageOutcome};
+use crate::prior::camera::orbit_label;
+use crate::prior::Generator;
+use crate::splat::render;
+use crate::ssg::invert::outputs::write_inversion;
+use crate::ssg::invert::views::view_from_camera;
+use crate::ssg::invert::{invert, InversionStep, InversionView};
+
+/// Name of the stage.
+pub const NAME: &str = "ssg";
+
+/// The stage.
+pub struct Ssg;
+
+/// The generator's output side.
+pub fn output_resolution(g: &Generator) -> usize {
+    g.arch.sr_blocks.last().map_or(g.settings.neural_rendering_resolution, |b| b.resolution)
+}
+
+/// Loads the configured prior on the autodiff twin of the avatar's device.
+pub fn load_prior(path: &Path, avatar: &Avatar) -> anyhow::Result<Generator> {
+    Generator::load(path, &avatar.head.device().clone().autodiff())
+}
+
+fn interleaved(image: &Tensor<3>) -> Vec<f32> {
+    image.clone().try_into_vec_as::<f32>().expect("f32 image")
+}
+
+/// The hybrid set: `real` views of timestep `t0` spread over the rig, then the avatar at the configured azimuths.
+pub fn hybrid_views(ctx: &StageContext, avatar: &Avatar, g: &Generator, t0: usize) -> Vec<InversionView> {
+    let cfg = &ctx.config.avatarback;
+    let res = output_resolution(g);
+    let to_gen = world_to_generator(avatar, &cfg.frame, t0);
+    let frame_views: Vec<&View> = ctx.subject.train.iter().filter(|v| v.timestep == t0).collect();
+    let n = cfg.ssg.real_views.min(frame_views.len());
+    let mut out: Vec<InversionView> = (0..n)
+        .map(|i| {
+            let v = frame_views[i * frame_views.len() / n.max(1)];
+            view_from_camera(&v.name, &interleaved(&v.image), None, &v.camera, to_gen, res, [1.0; 3])
+        })
+        .collect();
+    let (pivot, radius) = (glam::Vec3::from(g.settings.avg_camera_pivot), g.settings.avg_camera_radius);
+    let background = Tensor::<1>::ones([3], avatar.head.device());
+    let opts = crate::pipeline::outputs::final_render_options(ctx.config);
+    let gaussians = avatar.pose_current(t0);
+    for &az in &cfg.ssg.hybrid_azimuths {
+        let label = orbit_label(az.to_radians(), cfg.ssg.hybrid_elevation.to_radians(), pivot, radius);
+        let Some(camera) = label_camera(avatar, &cfg.frame, t0, &label, res as u32) else { continue };
+        let rgb = render(&gaussians, &camera, background.clone(), &opts, None).rgb;
+        let mut view =
+            view_from_camera(&format!("avatar {az}°"), &interleaved(&rgb), None, &camera, to_gen, res, [1.0; 3]);
+        view.label = label;
+        out.push(view);
+    }
+    out
+}
+
+impl Stage for Ssg {
+    fn name(&self) -> &'static str {
+        NAME
+    }
+
+    fn run(&mut self, ctx: &mut StageContext) -> anyhow::Result<StageOutcome> {
+        let dir = stage_dir(ctx.run_dir, NAME);
+        if is_done(ctx.run_dir, NAME) {
+            ctx.resources.generator = Some(InvertedGenerator::load(&dir)?);
+            return Ok(StageOutcome::Completed);
+        }
+        let avatar = ctx
+            .resources
+            .avatar
+            .clone()
+            .ok_or_else(|| anyhow::anyhow!("ssg needs an avatar: run reconstruct first"))?;
+        let cfg = ctx.config.avatarback.clone();
+        let g = load_prior(&cfg.prior, &avatar)?;
+        let t0 = ctx.subject.train.iter().map(|v| v.timestep).min().unwrap_or(0);
+        let views = hybrid_views(ctx, &avatar, &g, t0);
+        anyhow::ensure!(!views.is_empty(), "ssg: no views to invert (real_views = 0 and no hybrid azimuths)");
+        let inv_cfg = &cfg.ssg.invert;
+        let bar = crate::progress::bar(ctx.progress, NAME, (inv_cfg.latent.steps + inv_cfg.weights.steps) as u64, 0);
+        let mut on_step = |s: &InversionStep| {
+            bar.inc(1);
+            bar.set_message(format!("stage {} loss {:.4}", s.stage, s.loss));
+        };
+        let inv = invert(g, &views, inv_cfg, &mut on_step)?;
+        bar.finish_and_clear();
+        std::fs::create_dir_all(&dir)?;
+        write_inversion(&dir, &inv, &views)?;
+        let [_, rows, wd] = inv.ws.dims();
+        let artifact = InvertedGenerator {
+            base: cfg.prior.clone(),
+            tuned: Some("generator.safetensors".into()),
+            latent: inv.ws.clone().try_into_vec_as::<f32>().expect("f32 latent"),
+            latent_shape: [rows, wd],
+            settings: serde_json::json!({ "timestep": t0, "views": views.len(), "invert": inv_cfg }),
+        };
+        artifact.save(&dir)?;
+        let final_loss = inv.per_view.iter().map(|(_, l)| l).sum::<f64>() / inv.per_view.len().max(1) as f64;
+        mark_done(ctx.run_dir, NAME, &serde_json::json!({ "views": views.len(), "mean_final_loss": final_loss }))?;
+        ctx.resources.generator = Some(artifact);
+        Ok(StageOutcome::Completed)
+    }
+}

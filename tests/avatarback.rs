@@ -1,0 +1,145 @@
+//! The AvatarBack stages of `fit` end to end on a tiny capture with the tiny PanoHead fixture as the prior (a random
+//! generator: this checks plumbing, cameras, shapes and resume, not quality): reconstruct → ssg → synthesize →
+//! refine writes every artifact, the pseudo-view cameras sit on the generator's orbit around the head, and a
+//! process SIGKILLed inside or between the new stages resumes to byte-identical outputs.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+
+use avatarback::avatar::FitConfig;
+use avatarback::data::capture::{make_procedural_subject, CaptureConfig};
+use avatarback::pipeline::artifacts::{Alignment, PseudoViews};
+
+const BIN: &str = env!("CARGO_BIN_EXE_avatarback");
+
+fn capture(root: &Path) -> PathBuf {
+    let dir = root.join("capture");
+    let cfg = CaptureConfig {
+        scale: 0.08,
+        timesteps: 2,
+        test_timesteps: 1,
+        back_views: 2,
+        supersample: 1,
+        ..CaptureConfig::small(5)
+    };
+    make_procedural_subject(&cfg, &dir).expect("capture");
+    dir
+}
+
+fn config() -> FitConfig {
+    let mut cfg = FitConfig::demo();
+    cfg.name = "ab".into();
+    cfg.stages = ["reconstruct", "ssg", "synthesize", "refine"].map(String::from).to_vec();
+    let t = &mut cfg.train;
+    t.iterations = 30;
+    t.position_lr_max_steps = 30;
+    t.densify_from_iter = 100_000;
+    t.sh_increase_interval = 10;
+    cfg.checkpoint.interval = 5;
+    cfg.eval.interval = 0;
+    cfg.eval.turntable_frames = 2;
+    cfg.eval.turntable_resolution = 16;
+    let ab = &mut cfg.avatarback;
+    ab.prior = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/panohead/tiny_a.safetensors"));
+    ab.ssg.real_views = 2;
+    ab.ssg.hybrid_azimuths = vec![80.0];
+    ab.ssg.invert.w_avg_samples = 64;
+    ab.ssg.invert.latent.steps = 3;
+    ab.ssg.invert.weights.steps = 2;
+    ab.synthesize.azimuth_step = 90.0;
+    ab.refine.iterations = 12;
+    cfg
+}
+
+fn fit(dir: &Path, data: &Path, out: &str, kill_at: Option<&str>) -> std::process::Output {
+    let cfg_path = dir.join("ab.toml");
+    std::fs::write(&cfg_path, config().to_toml()).unwrap();
+    let mut c = std::process::Command::new(BIN);
+    c.args(["fit", "--quiet", "--config"]).arg(&cfg_path).arg("--data").arg(data).arg("--out").arg(dir.join(out));
+    c.env_remove(avatarback::failpoint::KILL_AT_VAR);
+    if let Some(point) = kill_at {
+        c.env(avatarback::failpoint::KILL_AT_VAR, point);
+    }
+    c.output().unwrap()
+}
+
+const OUTPUTS: [&str; 9] = [
+    "ssg/w.safetensors",
+    "ssg/generator.safetensors",
+    "ssg/generator.json",
+    "synthesize/views.json",
+    "synthesize/pseudo_views.png",
+    "refine/alignment.json",
+    "avatar.safetensors",
+    "point_cloud.ply",
+    "metrics.json",
+];
+
+#[test]
+fn the_avatarback_stages_run_end_to_end_and_resume_after_sigkill() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = capture(dir.path());
+    let straight = fit(dir.path(), &data, "straight", None);
+    assert!(straight.status.success(), "{}", String::from_utf8_lossy(&straight.stderr));
+    let run = dir.path().join("straight/ab");
+    for f in OUTPUTS {
+        assert!(run.join(f).is_file(), "missing {f}");
+    }
+    // Three pseudo views (90°, 180°, 270°) on the generator's orbit: their optical axes meet in one point (the
+    // generator's pivot, wherever the head's pose put it), each camera 2.7 generator units = 2.7 / 1.6 m from it.
+    let pseudo = PseudoViews::load(&run.join("synthesize")).unwrap();
+    assert_eq!(pseudo.views.iter().map(|v| v.azimuth_deg).collect::<Vec<_>>(), vec![90.0, 180.0, 270.0]);
+    let (mut m, mut rhs) = (glam::Mat3::ZERO, glam::Vec3::ZERO);
+    let axes: Vec<(glam::Vec3, glam::Vec3)> = pseudo
+        .views
+        .iter()
+        .map(|v| {
+            let c2w = v.camera.world_to_camera.inverse();
+            (c2w.w_axis.truncate(), c2w.z_axis.truncate().normalize())
+        })
+        .collect();
+    for (c, d) in &axes {
+        let p = glam::Mat3::IDENTITY - glam::Mat3::from_cols(*d * d.x, *d * d.y, *d * d.z);
+        m += p;
+        rhs += p * *c;
+    }
+    let pivot = m.inverse() * rhs;
+    for (c, d) in &axes {
+        let miss = (*c + *d * d.dot(pivot - *c) - pivot).length();
+        assert!(miss < 1e-3, "an optical axis misses the common point by {miss} m");
+        assert!(((pivot - *c).length() - 2.7 / 1.6).abs() < 1e-3, "camera {c} is {} m away", (pivot - *c).length());
+    }
+    // The 180° camera looks at the back of the head: from behind (−z, the face looks along +z).
+    let back = axes[1].0;
+    assert!(back.z < pivot.z - 1.5, "the 180° view is not behind the head: {back} vs pivot {pivot}");
+    let a = Alignment::load(&run.join("refine")).unwrap();
+    assert!(a.scale.iter().chain(&a.rotation).chain(&a.translation).all(|v| v.is_finite()));
+
+    use std::os::unix::process::ExitStatusExt;
+    // ckpt-00000012 is written only by refine (12 iterations; reconstruct writes 5, 10, …, 30).
+    for point in ["stage-done:ssg", "stage-done:synthesize", "write:ckpt-00000012.safetensors"] {
+        let out = format!("killed-{}", point.replace([':', '.'], "_"));
+        let killed = fit(dir.path(), &data, &out, Some(point));
+        assert_eq!(killed.status.signal(), Some(9), "{point}: not killed ({:?})", killed.status);
+        let run_dir = dir.path().join(&out).join("ab");
+        let resumed = std::process::Command::new(BIN)
+            .args(["fit", "--quiet", "--resume"])
+            .arg(&run_dir)
+            .env_remove(avatarback::failpoint::KILL_AT_VAR)
+            .output()
+            .unwrap();
+        assert!(resumed.status.success(), "{point}: {}", String::from_utf8_lossy(&resumed.stderr));
+        if point.starts_with("write:") {
+            let done: serde_json::Value =
+                serde_json::from_slice(&std::fs::read(run_dir.join("refine/done.json")).unwrap()).unwrap();
+            assert_eq!(done["resumed_from_step"], 10, "{point}: resumed from the wrong checkpoint");
+            assert_eq!(done["iterations_last_session"], 2, "{point}");
+        }
+        for f in OUTPUTS {
+            let a = std::fs::read(run.join(f)).unwrap();
+            let b = std::fs::read(run_dir.join(f)).unwrap_or_else(|e| panic!("{point}: {f}: {e}"));
+            assert!(a == b, "{point}: {f} differs after SIGKILL and resume");
+        }
+    }
+}
