@@ -64,7 +64,7 @@ fn fit(dir: &Path, data: &Path, out: &str, kill_at: Option<&str>) -> std::proces
     c.output().unwrap()
 }
 
-const OUTPUTS: [&str; 9] = [
+const OUTPUTS: [&str; 12] = [
     "ssg/w.safetensors",
     "ssg/generator.safetensors",
     "ssg/generator.json",
@@ -74,6 +74,9 @@ const OUTPUTS: [&str; 9] = [
     "avatar.safetensors",
     "point_cloud.ply",
     "metrics.json",
+    "baseline/metrics.json",
+    "baseline/avatar.safetensors",
+    "comparison.png",
 ];
 
 #[test]

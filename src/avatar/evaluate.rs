@@ -9,7 +9,7 @@ use super::config::EvalConfig;
 use super::model::Avatar;
 use super::plot::to_rgb8;
 use super::train::View;
-use crate::metrics::{mean_scores, score_image};
+use crate::metrics::{mean_scores, score_image, ImageScores};
 use crate::splat::{render, Camera, RenderOptions};
 
 /// Mean scores of one split.
@@ -30,16 +30,26 @@ pub fn evaluate_views(
     background: &Tensor<1>,
     opts: &RenderOptions,
 ) -> Option<SplitScores> {
-    let mut scores = Vec::with_capacity(views.len());
-    for view in views {
-        let g = avatar.pose_current(view.timestep);
-        let rgb = render(&g, &view.camera, background.clone(), opts, None).rgb;
-        let [h, w, c] = rgb.dims();
-        let a = rgb.try_into_vec_as::<f32>().expect("f32 image");
-        let b = view.image.try_to_vec_as::<f32>().expect("f32 image");
-        scores.push(score_image(&a, &b, h, w, c));
-    }
+    let scores = score_views(avatar, views, background, opts);
     mean_scores(&scores).map(|m| SplitScores { psnr: m.psnr, ssim: m.ssim, images: scores.len() })
+}
+
+/// The scores of each view, in order.
+pub fn score_views(avatar: &Avatar, views: &[View], background: &Tensor<1>, opts: &RenderOptions) -> Vec<ImageScores> {
+    views.iter().map(|view| score_image_of(&render_view(avatar, view, background, opts), view)).collect()
+}
+
+/// The avatar rendered at a view's camera and timestep, \[H, W, 3\] in \[0, 1\] (not clamped).
+pub fn render_view(avatar: &Avatar, view: &View, background: &Tensor<1>, opts: &RenderOptions) -> Tensor<3> {
+    let g = avatar.pose_current(view.timestep);
+    render(&g, &view.camera, background.clone(), opts, None).rgb
+}
+
+fn score_image_of(rgb: &Tensor<3>, view: &View) -> ImageScores {
+    let [h, w, c] = rgb.dims();
+    let a = rgb.try_to_vec_as::<f32>().expect("f32 image");
+    let b = view.image.try_to_vec_as::<f32>().expect("f32 image");
+    score_image(&a, &b, h, w, c)
 }
 
 /// Turntable cameras around `centre`: `frames` azimuths from the front (+z) turning towards +x, level with the

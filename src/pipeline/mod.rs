@@ -3,12 +3,13 @@
 //! [`stage`] is the contract (context, outcome, registry); [`training`] is the resumable loop every training stage
 //! shares; [`reconstruct`] is the GaussianAvatars baseline; [`resources`] and [`artifacts`] are what stages hand to
 //! each other, in memory and on disk, and [`terms`] builds the extra loss terms from both; [`run`] drives a whole
-//! fit and [`outputs`] writes the final files. The AvatarBack stages ([`avatarback`]: generator inversion on the
+//! fit and [`outputs`] writes the final files ([`comparison`] the back-view figure of an AvatarBack run). The AvatarBack stages ([`avatarback`]: generator inversion on the
 //! hybrid set, pseudo back views, refinement with the alignment) plug in here, on top of the avatar module rather
 //! than inside it.
 
 pub mod artifacts;
 pub mod avatarback;
+pub mod comparison;
 pub mod outputs;
 pub mod reconstruct;
 pub mod resources;

@@ -7,13 +7,14 @@ use burn::prelude::*;
 
 use super::resources::TrainingHistory;
 use crate::avatar::config::FitConfig;
-use crate::avatar::evaluate::{evaluate_views, turntable, SplitScores};
+use crate::avatar::evaluate::{evaluate_views, score_views, turntable, SplitScores};
 use crate::avatar::export::{faces_covered, write_avatar, write_point_cloud};
 use crate::avatar::model::Avatar;
 use crate::avatar::plot::{contact_sheet, training_curve};
 use crate::avatar::subject::{load_back_views, Subject};
 use crate::avatar::train::background_color;
 use crate::files::{write_json, write_png};
+use crate::metrics::ImageScores;
 use crate::splat::RenderOptions;
 
 /// Scores written to `metrics.json`.
@@ -29,6 +30,9 @@ pub struct Metrics {
     pub test: Option<SplitScores>,
     /// Back views from `transforms_back.json` (never used in training), reported separately.
     pub back: Option<SplitScores>,
+    /// Each back view's scores, in the order of `transforms_back.json` (azimuths in `capture.json`).
+    #[serde(default)]
+    pub back_per_view: Vec<ImageScores>,
     /// Final number of Gaussians.
     pub gaussians: usize,
     /// Faces with at least one Gaussian.
@@ -58,6 +62,7 @@ pub fn export_outputs(
         val: evaluate_views(avatar, &subject.val, &background, &opts),
         test: evaluate_views(avatar, &subject.test, &background, &opts),
         back: evaluate_views(avatar, &back, &background, &opts),
+        back_per_view: score_views(avatar, &back, &background, &opts),
         gaussians: avatar.len(),
         faces_covered: faces_covered(avatar),
         faces: avatar.head.num_faces(),

@@ -29,6 +29,7 @@ impl Stage for Reconstruct {
         let trained = run_training_stage(ctx, &spec, trainer, serde_json::json!({}))?;
         if trained.outcome == StageOutcome::Completed {
             ctx.resources.history = Some(trained.history());
+            ctx.resources.baseline = Some(trained.trainer.avatar.clone());
             ctx.resources.avatar = Some(trained.trainer.avatar);
         }
         Ok(trained.outcome)

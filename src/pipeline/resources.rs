@@ -22,6 +22,8 @@ pub struct TrainingHistory {
 pub struct Resources {
     /// The current avatar (each training stage replaces it with its own result).
     pub avatar: Option<Avatar>,
+    /// The `reconstruct` stage's avatar (the GaussianAvatars baseline), kept for the comparison outputs.
+    pub baseline: Option<Avatar>,
     /// History of the last training stage.
     pub history: Option<TrainingHistory>,
     /// The subject-specific generator.

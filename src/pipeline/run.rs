@@ -145,6 +145,19 @@ pub fn fit(opts: &FitOptions) -> anyhow::Result<FitSummary> {
     let avatar = ctx.resources.avatar.take().context("the stages produced no avatar")?;
     let (history, warnings) = (ctx.resources.history.take(), std::mem::take(&mut ctx.warnings));
     let metrics = export_outputs(&run_dir, &config, &subject, &avatar, &data_dir, history.as_ref())?;
+    if config.stages.len() > 1 {
+        if let Some(baseline) = ctx.resources.baseline.take() {
+            export_comparison(
+                &run_dir,
+                &config,
+                &subject,
+                &data_dir,
+                &baseline,
+                &avatar,
+                ctx.resources.pseudo_views.as_ref(),
+            )?;
+        }
+    }
     Ok(FitSummary {
         run_dir,
         metrics: Some(metrics),
@@ -152,6 +165,31 @@ pub fn fit(opts: &FitOptions) -> anyhow::Result<FitSummary> {
         seconds: start.elapsed().as_secs_f64(),
         warnings,
     })
+}
+
+/// With stages after `reconstruct`: the baseline's own outputs under `baseline/` and `comparison.png`.
+fn export_comparison(
+    run_dir: &Path,
+    config: &FitConfig,
+    subject: &Subject,
+    data_dir: &Path,
+    baseline: &crate::avatar::Avatar,
+    completed: &crate::avatar::Avatar,
+    pseudo: Option<&super::artifacts::PseudoViews>,
+) -> anyhow::Result<()> {
+    let dir = run_dir.join("baseline");
+    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    export_outputs(&dir, config, subject, baseline, data_dir, None)?;
+    let device = completed.head.device().clone();
+    let white = config.train.white_background;
+    let background = Tensor::<1>::from_floats(crate::avatar::train::background_color(white), &device);
+    let opts = super::outputs::final_render_options(config);
+    let back = crate::avatar::subject::load_back_views(data_dir, &device, white)?;
+    let mut columns: Vec<(crate::avatar::train::View, f32)> =
+        subject.val.first().map(|v| (v.clone(), 0.0)).into_iter().collect();
+    columns.extend(back.into_iter().zip(super::comparison::back_azimuths(data_dir)));
+    let sheet = super::comparison::comparison_sheet(&columns, baseline, completed, pseudo, &background, &opts);
+    crate::files::write_png(&run_dir.join("comparison.png"), &sheet)
 }
 
 /// The dataset folder (the procedural capture is made first when the run has none) and the subject read from it.
