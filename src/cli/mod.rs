@@ -5,11 +5,13 @@ use clap::{Parser, Subcommand};
 pub mod bench;
 pub mod capture;
 pub mod eval_prior;
+pub mod eval_refiner;
 pub mod fit;
 pub mod generate;
 pub mod invert;
 pub mod render;
 pub mod train_prior;
+pub mod train_refiner;
 
 /// Complete 3D Gaussian head avatars from front-view captures (AvatarBack).
 #[derive(Debug, Parser)]
@@ -37,6 +39,10 @@ pub enum Command {
     Invert(invert::Args),
     /// Train the built-in generator prior on the procedural 360° population (resumable).
     TrainPrior(train_prior::Args),
+    /// Train the built-in refiner (a small GCFSR) on degraded population renders (resumable).
+    TrainRefiner(train_refiner::Args),
+    /// Score a refiner on held-out population seeds against its input and plain bicubic.
+    EvalRefiner(eval_refiner::Args),
     /// Benchmarks: renderer and generator speed and memory.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -52,6 +58,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Invert(args) => invert::run(args),
         Command::EvalPrior(args) => eval_prior::run(args),
         Command::TrainPrior(args) => train_prior::run(args),
+        Command::TrainRefiner(args) => train_refiner::run(args),
+        Command::EvalRefiner(args) => eval_refiner::run(args),
         Command::Bench(cmd) => bench::run(cmd),
     }
 }

@@ -13,12 +13,10 @@ use std::path::Path;
 
 use anyhow::Result;
 use burn::prelude::*;
-use safetensors::tensor::TensorView;
 
 use super::config::{GcfsrConfig, GcfsrKind};
 use super::model::Gcfsr;
 use crate::error::input_error;
-use crate::files::write_atomically;
 use crate::prior::weights::WeightMap;
 
 /// The `format` metadata value of files written by [`Gcfsr::save`].
@@ -56,19 +54,17 @@ impl Gcfsr {
     /// Writes every tensor of the `state_dict` as f32 to a safetensors file, with the configuration in the
     /// metadata (`format`, `kind`, `out_size`, `num_style_feat`, `channels`).
     pub fn save(&self, path: &Path) -> Result<()> {
-        let state = self.state_dict();
-        let views = state
-            .tensors
-            .iter()
-            .map(|(name, t)| {
-                let view = TensorView::new(safetensors::Dtype::F32, t.shape.clone(), bytemuck::cast_slice(&t.data))
-                    .map_err(|e| anyhow::anyhow!("tensor {name}: {e}"))?;
-                Ok((name.as_str(), view))
-            })
-            .collect::<Result<Vec<_>>>()?;
-        let bytes = safetensors::serialize(views, Some(self.metadata()))
-            .map_err(|e| anyhow::anyhow!("cannot serialise {}: {e}", path.display()))?;
-        write_atomically(path, &bytes)
+        self.save_with_metadata(path, &HashMap::new())
+    }
+
+    /// [`Gcfsr::save`] with `extra` metadata entries beside the configuration's (which win on a clash). The bytes
+    /// are a function of the weights and the metadata alone (names and keys sorted), so equal networks give equal
+    /// files.
+    pub fn save_with_metadata(&self, path: &Path, extra: &HashMap<String, String>) -> Result<()> {
+        let mut weights = self.state_dict();
+        weights.metadata = extra.clone();
+        weights.metadata.extend(self.metadata());
+        weights.save(path)
     }
 
     fn metadata(&self) -> HashMap<String, String> {

@@ -6,6 +6,7 @@
 //! in the `encoder` and `decoder` files and [`super::forward`].
 
 use anyhow::Result;
+use burn::module::ParamId;
 use burn::prelude::*;
 use burn::tensor::Gradients;
 
@@ -129,6 +130,16 @@ impl Gcfsr {
     /// The gradient of the parameter named `name` (GCFSR's `state_dict` name), row-major, if it has one.
     pub fn param_grad(&self, name: &str, grads: &Gradients) -> Option<Vec<f32>> {
         self.named_params().into_iter().find(|p| p.name == name).and_then(|p| p.param.grad(grads))
+    }
+
+    /// Every parameter's id with its `state_dict` name (for [`crate::prior::optim::Adam::name_parameters`]).
+    pub fn parameter_names(&self) -> Vec<(ParamId, String)> {
+        self.named_params().into_iter().map(|p| (p.param.id(), p.name)).collect()
+    }
+
+    /// The device the weights live on.
+    pub fn device(&self) -> Device {
+        self.final_linear.weight.val().device()
     }
 
     /// Number of learnable values.

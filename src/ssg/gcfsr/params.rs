@@ -1,11 +1,11 @@
 //! GCFSR's parameters by their `state_dict` names: one list built from the modules, used to export the weights,
-//! to read gradients by name and to count parameters.
+//! to read gradients by name, to key an optimiser's moments by name and to count parameters.
 //!
 //! The modules keep some weights in a shape that suits the computation (a modulated convolution's
 //! [1, out, in, k, k] as [out, in, k, k]); each entry records the PyTorch shape as well, so an exported file has
 //! exactly the names and shapes GCFSR's `load_state_dict` expects.
 
-use burn::module::Param;
+use burn::module::{Param, ParamId};
 use burn::prelude::*;
 use burn::tensor::Gradients;
 
@@ -36,6 +36,15 @@ impl ParamRef<'_> {
             ParamRef::R1(p) => p.val().grad(grads).map(to_host),
             ParamRef::R2(p) => p.val().grad(grads).map(to_host),
             ParamRef::R4(p) => p.val().grad(grads).map(to_host),
+        }
+    }
+
+    /// The parameter's id (new in every process; [`crate::prior::optim::Adam`] keys moments by name instead).
+    pub fn id(&self) -> ParamId {
+        match self {
+            ParamRef::R1(p) => p.id,
+            ParamRef::R2(p) => p.id,
+            ParamRef::R4(p) => p.id,
         }
     }
 
