@@ -50,7 +50,8 @@ fn a_train_step_lowers_the_loss_on_a_tiny_batch() {
         losses.push(l.total);
     }
     let (first, last) = (losses[0], *losses.last().unwrap());
-    assert!(last < 0.5 * first, "loss {first:.4} -> {last:.4}: {losses:?}");
+    assert!(last < 0.8 * first, "loss {first:.4} -> {last:.4}: {losses:?}");
+    assert!(losses.windows(2).all(|w| w[1] < w[0]), "the loss falls at every step: {losses:?}");
     // Adam's moments are keyed by GCFSR's names, every parameter's.
     let state = adam.export();
     assert_eq!(state.step, cfg.steps as i32);

@@ -2,7 +2,7 @@
 //! resolution and enlarges it.
 //!
 //! A sharp S×S render is optionally blurred (a Gaussian of σ drawn from `blur_sigma`, in high-resolution pixels),
-//! shrunk by 1/`scale` with MATLAB's antialiased bicubic [`imresize`] (the prior ray-marches at S/2 and
+//! shrunk by 1/`scale` with MATLAB's antialiased bicubic [`imresize()`] (the prior ray-marches at S/2 and
 //! super-resolves ×2), given optional Gaussian noise (σ drawn from `noise_sigma`, in \[0, 1\] units; no JPEG),
 //! rounded to 8 bits, and enlarged back to S×S with the same bicubic, where GCFSR works (same size in and out,
 //! conditioned on in_size = scale / 64). Each image's σs and noise come from a [`Degradation`] drawn from a seeded

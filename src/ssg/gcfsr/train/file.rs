@@ -42,7 +42,6 @@ pub fn load_refiner(path: &Path, device: &Device) -> anyhow::Result<Refiner> {
     if GcfsrKind::from_metadata(&weights.metadata) != Some(GcfsrKind::Controllable) {
         return Err(input_error(path, "not a refiner: the metadata does not say kind = controllable"));
     }
-    let network = Gcfsr::from_weights(&weights, GcfsrKind::Controllable, path, device)?;
     let json = |key: &str| {
         weights.metadata.get(key).ok_or_else(|| input_error(path, format!("not a refiner: no {key} in the metadata")))
     };
@@ -50,6 +49,7 @@ pub fn load_refiner(path: &Path, device: &Device) -> anyhow::Result<Refiner> {
         .map_err(|e| input_error(path, format!("bad degradation metadata: {e}")))?;
     let population: PopulationSpec = serde_json::from_str(json("population")?)
         .map_err(|e| input_error(path, format!("bad population metadata: {e}")))?;
+    let network = Gcfsr::from_weights(&weights, GcfsrKind::Controllable, path, device)?;
     let s = network.config.out_size;
     if population.resolution != s {
         return Err(input_error(path, format!("population resolution {} is not out_size {s}", population.resolution)));

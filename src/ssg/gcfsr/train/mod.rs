@@ -11,7 +11,7 @@
 //!
 //! The submodules follow the data flow: [`config`] (settings), [`degrade`] (the degradation), [`images`] (layouts),
 //! [`batch`] (which views a step reads), [`step`] (forward, loss, update), [`state`] (checkpoints), [`eval`]
-//! (held-out scores), [`sheet`] (pictures), [`file`] (the weights file), [`outputs`] (the run folder's final files).
+//! (held-out scores), [`sheet`] (pictures), [`file`](mod@file) (the weights file), [`outputs`] (the run folder's final files).
 
 pub mod batch;
 pub mod config;
