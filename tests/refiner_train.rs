@@ -8,6 +8,7 @@ use std::process::Command;
 
 use avatarback::data::population::{PopulationImages, SeedSplit};
 use avatarback::ssg::gcfsr::train::batch::batch_of_step;
+use avatarback::ssg::gcfsr::train::eval::{evaluate, heldout_spec};
 use avatarback::ssg::gcfsr::train::state::named_adam;
 use avatarback::ssg::gcfsr::train::step::train_step;
 use avatarback::ssg::gcfsr::train::{parse_config, train_refiner, TrainRefinerConfig, TrainRefinerOptions};
@@ -94,13 +95,28 @@ fn a_stopped_and_resumed_run_ends_byte_identical_to_an_uninterrupted_one() {
 }
 
 #[test]
-fn training_refuses_the_held_out_seeds() {
+fn training_refuses_the_held_out_seeds_and_evaluation_the_training_seeds() {
     let mut cfg = quick_config();
     cfg.population.split = SeedSplit::HeldOut;
     let dir = scratch("held-out");
     let err = train_refiner(&cfg, &options(&dir, false, None)).unwrap_err();
     assert!(format!("{err:#}").contains("training seeds"), "{err:#}");
     assert!(!dir.exists(), "nothing rendered or written for a refused run");
+
+    let cfg = quick_config();
+    let spec = avatarback::data::population::PopulationSpec {
+        subjects: 1,
+        views: avatarback::data::population::ViewSpec { views_per_subject: 1, ..Default::default() },
+        ..cfg.population.clone()
+    };
+    let train_images = PopulationImages::render(&spec, &|| {}).unwrap();
+    let g = Gcfsr::random(&cfg.gcfsr_config(), 0, &Device::flex()).unwrap();
+    let err = evaluate(&g, &cfg.degradation, &train_images, 0, &Device::flex()).unwrap_err();
+    assert!(format!("{err:#}").contains("held-out seeds only"), "{err:#}");
+    let heldout = PopulationImages::render(&heldout_spec(&spec, 1, 1), &|| {}).unwrap();
+    let scores = evaluate(&g, &cfg.degradation, &heldout, 0, &Device::flex()).unwrap();
+    assert_eq!(scores.seeds, vec![SeedSplit::HeldOut.seed(0)]);
+    assert!(scores.bicubic.psnr > scores.input.psnr, "bicubic beats repeated pixels: {scores:?}");
 }
 
 fn run(args: &[&str]) -> (Option<i32>, String, String) {

@@ -111,7 +111,7 @@ pub fn train_refiner(cfg: &TrainRefinerConfig, opts: &TrainRefinerOptions) -> an
     let bar = crate::progress::bar(opts.progress, "train-refiner", cfg.steps, start);
     let session_start = Instant::now();
     let seconds_before = history.seconds;
-    let last = opts.stop_at.unwrap_or(cfg.steps).min(cfg.steps);
+    let last = opts.stop_at.unwrap_or(cfg.steps).clamp(start, cfg.steps);
     for step in start + 1..=last {
         let batch = batch::batch_of_step(&images, &cfg.degradation, cfg.seed, step, cfg.batch_size, &device);
         let (next, losses) = step::train_step(g, &mut adam, cfg, step, &batch)?;
