@@ -152,6 +152,13 @@ fn the_quick_config_runs_end_to_end_through_the_binary() {
     let eval: serde_json::Value = serde_json::from_str(&stdout).unwrap();
     assert_eq!(eval, summary["eval"]);
     assert_eq!(eval["seeds"][0], SeedSplit::HeldOut.seed(0));
+    // --clean drops the blur and the noise: the same images, degraded less.
+    let args = ["eval-refiner", "--refiner", path.to_str().unwrap(), "--subjects", "2", "--views", "2", "--clean"];
+    let (code, stdout, stderr) = run(&args);
+    assert_eq!(code, Some(0), "{stderr}");
+    let clean: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    assert_eq!(clean["images"], 4);
+    assert_ne!(clean["bicubic"], eval["bicubic"]);
 }
 
 /// Asserts the bad-input contract: exit 2, one line on stderr naming `names` and saying `says`, no panic.

@@ -1,6 +1,7 @@
 //! `avatarback eval-refiner`: scores a refiner file on held-out population seeds: PSNR and SSIM of the degraded
 //! input, plain bicubic enlargement and the refined image against the sharp render, with the degradation recipe
-//! and render settings stored in the file. Prints the scores as JSON and a table on stderr.
+//! and render settings stored in the file (`--clean`: the plain shrink, no blur or noise). Prints the scores as JSON
+//! and a table on stderr.
 
 use std::path::PathBuf;
 
@@ -25,6 +26,9 @@ pub struct Args {
     /// Seed of the degradations and the StyleConv noise.
     #[arg(long, default_value_t = 7)]
     pub seed: u64,
+    /// Degrade without blur or noise (the plain ×scale shrink), instead of the stored recipe's ranges.
+    #[arg(long)]
+    pub clean: bool,
     /// Compute backend.
     #[arg(long, value_enum, default_value = "cpu")]
     pub device: Backend,
@@ -39,7 +43,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let refiner = load_refiner(&args.refiner, &device)?;
     let spec = heldout_spec(&refiner.population, args.subjects, args.views);
     let images = PopulationImages::render(&spec, &|| {})?;
-    let scores = evaluate(&refiner.network, &refiner.degradation, &images, args.seed, &device)?;
+    let mut recipe = refiner.degradation;
+    if args.clean {
+        recipe.blur_sigma = [0.0, 0.0];
+        recipe.noise_sigma = [0.0, 0.0];
+    }
+    let scores = evaluate(&refiner.network, &recipe, &images, args.seed, &device)?;
     eprint!("{}", scores.table());
     println!("{}", serde_json::to_string_pretty(&scores)?);
     Ok(())
