@@ -42,6 +42,7 @@ fn config() -> FitConfig {
     cfg.eval.turntable_resolution = 16;
     let ab = &mut cfg.avatarback;
     ab.prior = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/panohead/tiny_a.safetensors"));
+    ab.refiner = Some(PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/models/refiner/refiner.safetensors")));
     ab.ssg.real_views = 2;
     ab.ssg.hybrid_azimuths = vec![80.0];
     ab.ssg.invert.w_avg_samples = 64;

@@ -1,5 +1,6 @@
 //! The `synthesize` stage: pseudo back views `G(w*, c_j)` of the subject-specific generator at azimuths 90°–270°
-//! (step and elevations from the config), optionally sharpened by the refiner (a GCFSR file), each with the
+//! (step and elevations from the config) — the generator's own super-resolved image, or, with a refiner (a GCFSR
+//! file), the refiner's restoration of the bicubic-enlarged raw image — each with the
 //! generator's mask and its camera in the capture's world at the inversion's timestep. Writes the `PseudoViews`
 //! artifact and `pseudo_views.png`, a contact sheet.
 
@@ -14,7 +15,9 @@ use crate::pipeline::stage::{is_done, mark_done, stage_dir, Stage, StageContext,
 use crate::prior::camera::orbit_label;
 use crate::prior::train::sheet::planar_to_image;
 use crate::prior::Generator;
-use crate::ssg::gcfsr::{preprocess::in_size_tensor, Gcfsr, GcfsrKind, GcfsrNoise};
+use crate::ssg::gcfsr::preprocess::{in_size_tensor, quantize_8bit};
+use crate::ssg::gcfsr::train::images::{planar_to_hwc, to_network};
+use crate::ssg::gcfsr::{imresize, Gcfsr, GcfsrKind, GcfsrNoise};
 use crate::ssg::invert::engine::render_views;
 
 /// Name of the stage.
@@ -39,12 +42,23 @@ pub fn subject_generator(
     Ok((g, ws))
 }
 
-fn refine(refiner: &Gcfsr, image: Tensor<4>, sr_factor: f32) -> anyhow::Result<Tensor<4>> {
+/// The refiner's view: the generator's raw (ray-marched) image enlarged to the output size by MATLAB-style bicubic
+/// interpolation, 8-bit rounded, then restored — the input distribution the built-in refiner is trained on
+/// (`train-refiner`: low resolution → bicubic → refiner), standing in for the generator's own super-resolution.
+fn refine(refiner: &Gcfsr, raw: Tensor<4>, res: usize) -> anyhow::Result<Tensor<4>> {
+    let device = raw.device();
+    let r = raw.dims()[3];
+    let scale = res as f64 / r as f64;
+    let unit = raw.detach().clamp(-1.0, 1.0).add_scalar(1.0).mul_scalar(0.5);
+    let low = planar_to_hwc(&unit.try_into_vec_as::<f32>().expect("f32 image"), r, 3);
+    let mut up = imresize(&low, scale);
+    up.data.iter_mut().for_each(|x| *x = quantize_8bit(*x));
+    let input = to_network(&[&up], &device);
     let in_size = match refiner.config.kind {
-        GcfsrKind::Controllable => Some(in_size_tensor(&[sr_factor], &image.device())),
+        GcfsrKind::Controllable => Some(in_size_tensor(&[scale as f32], &device)),
         GcfsrKind::Blind => None,
     };
-    Ok(refiner.forward(image, in_size, &GcfsrNoise::Seeded(0))?.image)
+    Ok(refiner.forward(input, in_size, &GcfsrNoise::Seeded(0))?.image)
 }
 
 fn to_rgb(image: Tensor<4>, res: usize) -> RgbImage {
@@ -78,12 +92,18 @@ impl Stage for Synthesize {
         let cfg = ctx.config.avatarback.clone();
         let device = avatar.head.device().clone();
         let (g, ws) = subject_generator(ctx, &artifact, &device)?;
+        let res = output_resolution(&g);
         let refiner = match &cfg.refiner {
-            Some(p) => Some(Gcfsr::load(p, &device)?),
+            Some(p) => {
+                let r = Gcfsr::load(p, &device)?;
+                if r.config.out_size != res {
+                    let msg = format!("the refiner works at {}², the generator's views are {res}²", r.config.out_size);
+                    return Err(crate::error::input_error(p, msg));
+                }
+                Some(r)
+            }
             None => None,
         };
-        let res = output_resolution(&g);
-        let sr_factor = (res / g.settings.neural_rendering_resolution.max(1)) as f32;
         let t0 = artifact.settings["timestep"].as_u64().unwrap_or(0) as usize;
         let (pivot, radius) = (glam::Vec3::from(g.settings.avg_camera_pivot), g.settings.avg_camera_radius);
         let mut views = Vec::new();
@@ -92,7 +112,7 @@ impl Stage for Synthesize {
             let c = Tensor::<2>::from_data(TensorData::new(label.to_vec(), [1, 25]), &device);
             let out = render_views(&g, ws.clone(), c);
             let image = match &refiner {
-                Some(r) => refine(r, out.image, sr_factor)?,
+                Some(r) => refine(r, out.image_raw, res)?,
                 None => out.image,
             };
             let camera = label_camera(&avatar, &cfg.frame, t0, &label, res as u32)
