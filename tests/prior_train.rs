@@ -41,6 +41,12 @@ fn a_stopped_and_resumed_run_ends_byte_identical_to_an_uninterrupted_one() {
     let first = train_prior(&cfg, &options(&parts, false, Some(13))).unwrap();
     assert_eq!((first.steps, first.steps_this_session), (13, 13));
     assert!(first.generator.is_none(), "a stopped run writes no final generator");
+    // A snapshot of the stopped run is a loadable generator with the checkpoint's weights.
+    let snap = parts.join("snapshot.safetensors");
+    assert_eq!(avatarback::prior::train::snapshot(&parts, &snap, &Device::flex()).unwrap(), 13);
+    let g = Generator::load(&snap, &Device::flex()).unwrap();
+    assert_eq!(g.arch, cfg.shape.architecture());
+    std::fs::remove_file(&snap).unwrap();
     // The stop left a checkpoint at 13 (the last step run), which the resume must load and continue from.
     let second = train_prior(&cfg, &options(&parts, true, None)).unwrap();
     assert_eq!((second.resumed_from_step, second.steps_this_session), (13, 11));

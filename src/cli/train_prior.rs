@@ -26,6 +26,9 @@ pub struct Args {
     /// Stop after this many steps in total (the run can be resumed later; the config's count is kept).
     #[arg(long)]
     pub stop_at: Option<u64>,
+    /// With --resume: write the newest checkpoint's generator to this file and exit without training.
+    #[arg(long, requires = "resume")]
+    pub snapshot: Option<PathBuf>,
     /// Compute backend.
     #[arg(long, value_enum, default_value = "cpu")]
     pub device: Backend,
@@ -47,6 +50,11 @@ pub fn read_config(path: &std::path::Path) -> anyhow::Result<TrainPriorConfig> {
 
 /// Runs `train-prior` and prints the summary as JSON.
 pub fn run(args: Args) -> anyhow::Result<()> {
+    if let (Some(out), Some(dir)) = (&args.snapshot, &args.resume) {
+        let step = crate::prior::train::snapshot(dir, out, &open(args.device)?)?;
+        println!("wrote the generator of step {step} to {}", out.display());
+        return Ok(());
+    }
     let (cfg, run_dir) = match &args.resume {
         Some(dir) => (read_run_config(dir)?, dir.clone()),
         None => {

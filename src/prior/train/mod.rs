@@ -135,6 +135,22 @@ pub fn train_prior(cfg: &TrainPriorConfig, opts: &TrainPriorOptions) -> anyhow::
     })
 }
 
+/// Writes the generator of the newest intact checkpoint of the run in `run_dir` to `out` (its `w_avg` set to the
+/// mean mapped code, as at the end of training), without training; returns the checkpoint's step.
+pub fn snapshot(run_dir: &Path, out: &Path, device: &Device) -> anyhow::Result<u64> {
+    let cfg = read_run_config(run_dir)?;
+    let loaded = load_latest(&run_dir.join("checkpoints"));
+    let ckpt = loaded.checkpoint.ok_or_else(|| input_error(run_dir, "no intact checkpoint to export"))?;
+    let (mut g, opt, _) = state::from_checkpoint(&ckpt, cfg.shape.settings(), cfg.optim.betas, device)?;
+    let ws = outputs::mean_ws(&g, &opt.codes);
+    let wd = ws.dims()[2];
+    g.mapping.w_avg = ws.narrow(1, 0, 1).reshape([wd]).inner();
+    let mut weights = g.export_weights();
+    weights.metadata.insert("trained_by".into(), format!("avatarback train-prior (auto-decoder), step {}", ckpt.step));
+    weights.save(out)?;
+    Ok(ckpt.step)
+}
+
 /// Creates a fresh run folder (refusing a used one) or checks a resumed one holds this configuration.
 fn prepare_run_dir(cfg: &TrainPriorConfig, dir: &Path, resume: bool) -> anyhow::Result<()> {
     if resume {
