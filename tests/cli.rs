@@ -323,3 +323,42 @@ fn invert_and_train_prior_reject_bad_views_priors_and_configs() {
     );
     assert!(files_under(&runs).is_empty(), "a run folder was left behind: {:?}", files_under(&runs));
 }
+
+#[test]
+fn fit_checks_the_prior_and_refiner_files_before_anything_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let runs = dir.path().join("runs");
+    let tiny = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/panohead/tiny_a.safetensors");
+    let mut weights = avatarback::prior::weights::WeightMap::load(Path::new(tiny)).unwrap();
+    weights.tensors.get_mut("decoder.net.2.bias").unwrap().data[1] = f32::INFINITY;
+    let nan_prior = dir.path().join("inf_prior.safetensors");
+    weights.save(&nan_prior).unwrap();
+    let wrong = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/lpips_random/alex.safetensors"));
+    let config = |prior: &Path, refiner: Option<&Path>| {
+        let mut cfg = avatarback::avatar::FitConfig::demo();
+        cfg.stages = ["reconstruct", "ssg", "synthesize", "refine"].map(String::from).to_vec();
+        cfg.avatarback.prior = prior.to_path_buf();
+        cfg.avatarback.refiner = refiner.map(Path::to_path_buf);
+        let p = dir.path().join("ab.toml");
+        std::fs::write(&p, cfg.to_toml()).unwrap();
+        p
+    };
+    let absent = dir.path().join("absent.safetensors");
+    let cases: [(PathBuf, Option<&Path>, &str, &str); 4] = [
+        (absent.clone(), None, "absent.safetensors", "cannot read"),
+        (wrong.clone(), None, "alex.safetensors", "tensor"),
+        (nan_prior.clone(), None, "inf_prior.safetensors", "non-finite"),
+        (PathBuf::from(tiny), Some(Path::new(tiny)), "tiny_a.safetensors", ""),
+    ];
+    for (prior, refiner, names, says) in cases {
+        let cfg = config(&prior, refiner);
+        rejects(
+            names,
+            &["fit", "--quiet", "--data", s(dataset()), "--config", s(&cfg), "--out", s(&runs)],
+            None,
+            names,
+            says,
+        );
+        assert!(files_under(&runs).is_empty(), "{names}: a run folder was left behind");
+    }
+}

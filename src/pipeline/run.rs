@@ -227,6 +227,7 @@ fn prepare_run(opts: &FitOptions) -> anyhow::Result<(PathBuf, FitConfig, RunReco
     }
     opts.config.validate().map_err(|e| input_error("config", e.to_string()))?;
     validate_stages(&opts.config).map_err(|e| input_error("config", e.to_string()))?;
+    opts.config.avatarback.check_inputs(&opts.config.stages)?;
     if let Some(d) = &opts.data {
         if !d.join("transforms_train.json").is_file() {
             return Err(input_error(d, "not a dataset folder (no transforms_train.json)"));

@@ -40,6 +40,25 @@ impl Default for AvatarBackConfig {
     }
 }
 
+impl AvatarBackConfig {
+    /// Checks, before anything runs, the files the listed stages will read: the prior (when `ssg` runs) must be a
+    /// generator weights file of a consistent architecture with finite values, the refiner (when `synthesize` runs
+    /// with one) a GCFSR file. Problems are one-line errors naming the file.
+    pub fn check_inputs(&self, stages: &[String]) -> anyhow::Result<()> {
+        let has = |name: &str| stages.iter().any(|s| s == name);
+        if has(super::ssg::NAME) {
+            let weights = crate::prior::WeightMap::load(&self.prior)?;
+            let arch = crate::prior::Architecture::from_shapes(&weights, &self.prior)?;
+            arch.check(&self.prior)?;
+            weights.validate(&arch.keys(), &self.prior)?;
+        }
+        if let (true, Some(refiner)) = (has(super::synthesize::NAME), &self.refiner) {
+            crate::ssg::gcfsr::Gcfsr::load(refiner, &burn::prelude::Device::flex())?;
+        }
+        Ok(())
+    }
+}
+
 /// The `ssg` stage: which views the inversion fits.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
