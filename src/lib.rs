@@ -10,7 +10,7 @@
 //! binds and trains Gaussians on it, [`pipeline`] runs the stages of a fit, [`prior`] is the tri-plane generator,
 //! [`ssg`] turns it into the subject's generator (inversion and the GCFSR refiner), [`asa`] aligns the avatar with it,
 //! [`data`] reads and writes datasets, [`metrics`] scores images, [`cli`] is the command line; [`files`] writes
-//! outputs atomically, [`progress`] draws progress bars, [`error`] classifies errors for exit codes and
+//! outputs atomically, [`progress`] draws progress bars, [`run_folder`] keeps a training command's run folder, [`error`] classifies errors for exit codes and
 //! [`failpoint`] lets tests crash the process.
 //! [`wgsl`] launches the hand-written WGSL passes of the renderer and the generator, and [`bench_util`] holds what
 //! the two benchmarks share.
@@ -29,6 +29,7 @@ pub mod metrics;
 pub mod pipeline;
 pub mod prior;
 pub mod progress;
+pub mod run_folder;
 pub mod splat;
 pub mod ssg;
 pub mod tensor_ops;

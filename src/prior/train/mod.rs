@@ -23,7 +23,6 @@ pub mod step;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::Context;
 use burn::prelude::*;
 
 use crate::avatar::checkpoint::{load_latest, write_checkpoint};
@@ -73,9 +72,7 @@ pub struct TrainPriorSummary {
 
 /// The configuration a run folder was started with.
 pub fn read_run_config(run_dir: &Path) -> anyhow::Result<TrainPriorConfig> {
-    let path = run_dir.join("config.toml");
-    let text = std::fs::read_to_string(&path).map_err(|e| input_error(&path, format!("cannot read: {e}")))?;
-    toml::from_str(&text).map_err(|e| input_error(&path, crate::error::toml_error_line(&text, &e)))
+    crate::run_folder::read_run_config(run_dir)
 }
 
 /// Trains (or resumes) the prior of `cfg` in `opts.run_dir`.
@@ -84,7 +81,7 @@ pub fn train_prior(cfg: &TrainPriorConfig, opts: &TrainPriorOptions) -> anyhow::
         return Err(input_error("population.split", "training reads only the training seeds"));
     }
     let dir = &opts.run_dir;
-    prepare_run_dir(cfg, dir, opts.resume)?;
+    crate::run_folder::prepare_run_dir(cfg, dir, opts.resume)?;
     let bar = crate::progress::bar(opts.progress, "population", cfg.population.subjects as u64, 0);
     let images = PopulationImages::cached(&dir.join("population.safetensors"), &cfg.population, &|| bar.inc(1))?;
     bar.finish_and_clear();
@@ -149,23 +146,6 @@ pub fn snapshot(run_dir: &Path, out: &Path, device: &Device) -> anyhow::Result<u
     weights.metadata.insert("trained_by".into(), format!("avatarback train-prior (auto-decoder), step {}", ckpt.step));
     weights.save(out)?;
     Ok(ckpt.step)
-}
-
-/// Creates a fresh run folder (refusing a used one) or checks a resumed one holds this configuration.
-fn prepare_run_dir(cfg: &TrainPriorConfig, dir: &Path, resume: bool) -> anyhow::Result<()> {
-    if resume {
-        let stored = read_run_config(dir)?;
-        if stored != *cfg {
-            return Err(input_error(dir.join("config.toml"), "differs from the configuration being resumed"));
-        }
-        crate::files::remove_stale_temporaries(dir);
-        return Ok(());
-    }
-    if dir.exists() && std::fs::read_dir(dir).map(|mut d| d.next().is_some()).unwrap_or(true) {
-        return Err(input_error(dir, "run folder exists; resume it with --resume or choose another --name"));
-    }
-    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    crate::files::write_atomically(&dir.join("config.toml"), toml::to_string(cfg)?.as_bytes())
 }
 
 /// A fresh generator, optimisers and history, or the newest checkpoint's; and the step they are at.

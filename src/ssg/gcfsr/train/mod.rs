@@ -27,7 +27,6 @@ pub mod step;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use anyhow::Context;
 use burn::prelude::*;
 
 use crate::avatar::checkpoint::{load_latest, write_checkpoint};
@@ -100,7 +99,7 @@ pub fn read_run_config(run_dir: &Path) -> anyhow::Result<TrainRefinerConfig> {
 pub fn train_refiner(cfg: &TrainRefinerConfig, opts: &TrainRefinerOptions) -> anyhow::Result<TrainRefinerSummary> {
     cfg.check().map_err(|e| input_error("config", e))?;
     let dir = &opts.run_dir;
-    prepare_run_dir(cfg, dir, opts.resume)?;
+    crate::run_folder::prepare_run_dir(cfg, dir, opts.resume)?;
     let images = population(&dir.join("population.safetensors"), &cfg.population, opts.progress)?;
     let heldout_spec = eval::heldout_spec(&cfg.population, cfg.eval.subjects, cfg.eval.views_per_subject);
     let heldout = population(&dir.join("heldout.safetensors"), &heldout_spec, opts.progress)?;
@@ -180,23 +179,6 @@ fn population(
     let images = PopulationImages::cached(path, spec, &|| bar.inc(1))?;
     bar.finish_and_clear();
     Ok(images)
-}
-
-/// Creates a fresh run folder (refusing a used one) or checks a resumed one holds this configuration.
-fn prepare_run_dir(cfg: &TrainRefinerConfig, dir: &Path, resume: bool) -> anyhow::Result<()> {
-    if resume {
-        let stored = read_run_config(dir)?;
-        if stored != *cfg {
-            return Err(input_error(dir.join("config.toml"), "differs from the configuration being resumed"));
-        }
-        crate::files::remove_stale_temporaries(dir);
-        return Ok(());
-    }
-    if dir.exists() && std::fs::read_dir(dir).map(|mut d| d.next().is_some()).unwrap_or(true) {
-        return Err(input_error(dir, "run folder exists; resume it with --resume or choose another name"));
-    }
-    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    crate::files::write_atomically(&dir.join("config.toml"), toml::to_string(cfg)?.as_bytes())
 }
 
 /// A fresh network, Adam and history, or the newest checkpoint's; and the step they are at.
