@@ -18,6 +18,15 @@ use crate::pipeline::artifacts::Alignment;
 /// Names of the three parameters, in order.
 pub const PARAMETER_NAMES: [&str; 3] = ["scale", "rotation", "translation"];
 
+/// The similarity held by the term's parameters (scale, rotation, translation, in [`PARAMETER_NAMES`] order).
+pub fn alignment_of(params: &[TermParameter]) -> Alignment {
+    let get = |i: usize| -> [f32; 3] {
+        let v = params[i].group.value.clone().try_into_vec_as::<f32>().expect("f32 parameter");
+        [v[0], v[1], v[2]]
+    };
+    Alignment { scale: get(0), rotation: get(1), translation: get(2) }
+}
+
 /// The aligned pseudo-view term.
 pub struct AlignedPseudoViewLoss {
     weight: f64,
@@ -40,11 +49,7 @@ impl AlignedPseudoViewLoss {
 
     /// The current similarity.
     pub fn alignment(&self) -> Alignment {
-        let get = |i: usize| -> [f32; 3] {
-            let v = self.params[i].group.value.clone().try_into_vec_as::<f32>().expect("f32 parameter");
-            [v[0], v[1], v[2]]
-        };
-        Alignment { scale: get(0), rotation: get(1), translation: get(2) }
+        alignment_of(&self.params)
     }
 
     /// The unweighted loss of one view with the similarity (s, r, t), each \[1, 3\].

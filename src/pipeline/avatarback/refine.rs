@@ -63,12 +63,7 @@ fn terms(
 /// The alignment the trainer's ASA term holds (the identity without ASA).
 fn alignment_of(trainer: &Trainer) -> Alignment {
     let term = trainer.terms().iter().find(|t| t.name() == "aligned_pseudo_views");
-    let Some(term) = term else { return Alignment::identity() };
-    let get = |i: usize| -> [f32; 3] {
-        let v = term.parameters()[i].group.value.clone().try_into_vec_as::<f32>().expect("f32 parameter");
-        [v[0], v[1], v[2]]
-    };
-    Alignment { scale: get(0), rotation: get(1), translation: get(2) }
+    term.map_or_else(Alignment::identity, |t| crate::asa::term::alignment_of(t.parameters()))
 }
 
 impl Stage for Refine {
