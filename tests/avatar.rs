@@ -104,6 +104,7 @@ fn remove_stale_captures(root: &Path) {
 /// A short config for the tiny capture: densification, an opacity reset and the SH ramp all happen early.
 fn tiny_config(iterations: u64) -> FitConfig {
     let mut cfg = FitConfig::demo();
+    cfg.stages = vec!["reconstruct".into()];
     let t = &mut cfg.train;
     t.iterations = iterations;
     t.position_lr_max_steps = iterations;

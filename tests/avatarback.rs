@@ -54,8 +54,12 @@ fn config() -> FitConfig {
 }
 
 fn fit(dir: &Path, data: &Path, out: &str, kill_at: Option<&str>) -> std::process::Output {
-    let cfg_path = dir.join("ab.toml");
-    std::fs::write(&cfg_path, config().to_toml()).unwrap();
+    fit_with(&config(), dir, data, out, kill_at)
+}
+
+fn fit_with(cfg: &FitConfig, dir: &Path, data: &Path, out: &str, kill_at: Option<&str>) -> std::process::Output {
+    let cfg_path = dir.join(format!("{out}.toml"));
+    std::fs::write(&cfg_path, cfg.to_toml()).unwrap();
     let mut c = std::process::Command::new(BIN);
     c.args(["fit", "--quiet", "--config"]).arg(&cfg_path).arg("--data").arg(data).arg("--out").arg(dir.join(out));
     c.env_remove(avatarback::failpoint::KILL_AT_VAR);
@@ -141,6 +145,83 @@ fn the_avatarback_stages_run_end_to_end_and_resume_after_sigkill() {
             assert_eq!(done["iterations_last_session"], 2, "{point}");
         }
         for f in OUTPUTS {
+            let a = std::fs::read(run.join(f)).unwrap();
+            let b = std::fs::read(run_dir.join(f)).unwrap_or_else(|e| panic!("{point}: {f}: {e}"));
+            assert!(a == b, "{point}: {f} differs after SIGKILL and resume");
+        }
+    }
+}
+
+/// Resumes `run_dir` (no failpoint) and asserts it finished.
+fn resume(run_dir: &Path, what: &str) {
+    let resumed = std::process::Command::new(BIN)
+        .args(["fit", "--quiet", "--resume"])
+        .arg(run_dir)
+        .env_remove(avatarback::failpoint::KILL_AT_VAR)
+        .output()
+        .unwrap();
+    assert!(resumed.status.success(), "{what}: {}", String::from_utf8_lossy(&resumed.stderr));
+}
+
+const LOOP_OUTPUTS: [&str; 9] = [
+    "ssg/w.safetensors",
+    "ssg-2/w.safetensors",
+    "ssg-2/generator.safetensors",
+    "synthesize-2/views.json",
+    "refine/alignment.json",
+    "refine-2/alignment.json",
+    "avatar.safetensors",
+    "metrics.json",
+    "comparison.png",
+];
+
+#[test]
+fn two_rounds_of_the_closed_loop_in_the_joint_mode_run_and_resume_after_sigkill() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = capture(dir.path());
+    let mut cfg = config();
+    cfg.avatarback.rounds = 2;
+    cfg.avatarback.refine.mode = avatarback::pipeline::avatarback::config::RefineMode::Joint;
+    let straight = fit_with(&cfg, dir.path(), &data, "loop", None);
+    assert!(straight.status.success(), "{}", String::from_utf8_lossy(&straight.stderr));
+    let run = dir.path().join("loop/ab");
+    for f in LOOP_OUTPUTS {
+        assert!(run.join(f).is_file(), "missing {f}");
+    }
+    let done = |stage: &str| -> serde_json::Value {
+        serde_json::from_slice(&std::fs::read(run.join(stage).join("done.json")).unwrap()).unwrap()
+    };
+    assert_eq!(done("ssg-2")["round"], 2);
+    assert_eq!(done("refine-2")["round"], 2);
+    assert_eq!(done("refine-2")["mode"], "joint");
+    // Round 2 inverts on renders of the avatar round 1 refined, so its latent differs from round 1's.
+    let (w1, w2) = (
+        std::fs::read(run.join("ssg/w.safetensors")).unwrap(),
+        std::fs::read(run.join("ssg-2/w.safetensors")).unwrap(),
+    );
+    assert!(w1 != w2, "round 2 inverted exactly what round 1 did");
+    // Round 2's alignment continues from round 1's (ASA starts where the previous round ended).
+    let (a1, a2) = (Alignment::load(&run.join("refine")).unwrap(), Alignment::load(&run.join("refine-2")).unwrap());
+    assert!(a1 != Alignment::identity() && a2 != a1, "{a1:?} / {a2:?}");
+    // The joint term checkpoints the generator's and refiner's weights it trains.
+    let ckpt = std::fs::read(run.join("refine/checkpoints/ckpt-00000012.safetensors")).unwrap();
+    let st = safetensors::SafeTensors::deserialize(&ckpt).unwrap();
+    let names: Vec<String> = st.names().into_iter().map(String::from).collect();
+    for part in
+        ["terms/joint_pseudo_views/w/value", "terms/joint_pseudo_views/generator/", "terms/joint_pseudo_views/refiner/"]
+    {
+        assert!(names.iter().any(|n| n.starts_with(part)), "the joint checkpoint has no {part}");
+    }
+
+    use std::os::unix::process::ExitStatusExt;
+    // The first ckpt-00000012 is round 1's joint refine (reconstruct writes 5, 10, …, 30).
+    for point in ["write:ckpt-00000012.safetensors", "stage-done:synthesize-2"] {
+        let out = format!("loop-killed-{}", point.replace([':', '.'], "_"));
+        let killed = fit_with(&cfg, dir.path(), &data, &out, Some(point));
+        assert_eq!(killed.status.signal(), Some(9), "{point}: not killed ({:?})", killed.status);
+        let run_dir = dir.path().join(&out).join("ab");
+        resume(&run_dir, point);
+        for f in LOOP_OUTPUTS {
             let a = std::fs::read(run.join(f)).unwrap();
             let b = std::fs::read(run_dir.join(f)).unwrap_or_else(|e| panic!("{point}: {f}: {e}"));
             assert!(a == b, "{point}: {f} differs after SIGKILL and resume");

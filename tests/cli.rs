@@ -73,8 +73,11 @@ fn fit_rejects_bad_configs_and_datasets_in_one_line() {
     let malformed = write("malformed.toml", "name = \"x\"\nseed = \"not a number\"\n");
     let syntax = write("syntax.toml", "name = \"x\"\n[train\niterations = 3\n");
     let unknown = write("unknown.toml", "name = \"x\"\n\n[train]\niterationz = 3\n");
-    let demo = avatarback::avatar::config::DEMO_TOML
-        .replace("stages = [\"reconstruct\"]", "stages = [\"reconstruct\", \"teleport\"]");
+    let demo = avatarback::avatar::config::DEMO_TOML.replace(
+        "stages = [\"reconstruct\", \"ssg\", \"synthesize\", \"refine\"]",
+        "stages = [\"reconstruct\", \"teleport\"]",
+    );
+    assert!(demo.contains("teleport"), "the demo config's stages line changed");
     let stage = write("stage.toml", &demo);
     let cases: [(&Path, &str, &str); 4] = [
         (&malformed, "malformed.toml", "line 2"),
@@ -132,6 +135,7 @@ fn fit_rejects_unwritable_outputs_and_a_full_disk() {
     // 64 KiB per file: the config and run record fit, the first checkpoint does not.
     let cfg = dir.path().join("short.toml");
     let mut c = avatarback::avatar::FitConfig::demo();
+    c.stages = vec!["reconstruct".into()];
     c.train.iterations = 4;
     c.checkpoint.interval = 2;
     std::fs::write(&cfg, c.to_toml()).unwrap();

@@ -218,7 +218,9 @@ fn reject_unknown_capture_keys(text: &str) -> Result<(), ConfigError> {
         toml::from_str(text).map_err(|e| ConfigError::Syntax(crate::error::toml_error_line(text, &e)))?;
     let Some(capture) = table.get("capture").and_then(|v| v.as_table()) else { return Ok(()) };
     let known = toml::Table::try_from(CaptureConfig::default()).expect("the default capture config serialises");
-    match capture.keys().find(|k| !known.contains_key(k.as_str()) && k.as_str() != "hairstyle") {
+    // Optional fields are absent from the serialised default.
+    let optional = ["hairstyle", "population_seed"];
+    match capture.keys().find(|k| !known.contains_key(k.as_str()) && !optional.contains(&k.as_str())) {
         Some(k) => Err(ConfigError::UnknownCaptureField(k.clone())),
         None => Ok(()),
     }

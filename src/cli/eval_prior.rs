@@ -1,12 +1,14 @@
 //! `avatarback eval-prior`: the prior's held-out measurement (docs in `ssg::heldout`): per held-out seed, back-view
 //! and held-out front-view scores of the generator at w_avg and after inverting the frontal rig's views, as JSON,
-//! a Markdown table and one sheet per subject (rows: ground truth, w_avg, inverted).
+//! a Markdown table and one sheet per subject (rows: ground truth, w_avg, inverted, and refined with `--refiner`).
 
 use std::path::PathBuf;
 
 use crate::data::population::GeneratorFrame;
 use crate::device::{open, Backend};
 use crate::files::{write_json, write_png};
+use crate::pipeline::avatarback::ssg::output_resolution;
+use crate::pipeline::avatarback::synthesize::checked_refiner;
 use crate::prior::Generator;
 use crate::ssg::heldout::{back_azimuths, evaluate_held_out, HeldOutOptions, SubjectResult};
 use crate::ssg::invert::InvertConfig;
@@ -29,6 +31,9 @@ pub struct Args {
     /// Stage-2 (weights) steps.
     #[arg(long, default_value_t = 200)]
     pub weight_steps: usize,
+    /// A refiner (GCFSR weights) to score on the inverted generator's back views (with vs without).
+    #[arg(long)]
+    pub refiner: Option<PathBuf>,
     /// Output folder.
     #[arg(long, default_value = "runs/eval-prior")]
     pub out: PathBuf,
@@ -38,32 +43,42 @@ pub struct Args {
 }
 
 fn markdown(results: &[SubjectResult]) -> String {
+    let refined = results.iter().all(|r| r.refined.is_some()) && !results.is_empty();
     let mut md = String::from(
-        "| seed | hair | back PSNR w_avg | back PSNR inverted | back SSIM w_avg | back SSIM inverted | front PSNR inverted |\n\
-         | --- | --- | --- | --- | --- | --- | --- |\n",
+        "| seed | hair | back PSNR w_avg | back PSNR inverted | back SSIM w_avg | back SSIM inverted | front PSNR inverted |",
     );
-    for r in results {
-        md += &format!(
-            "| {} | {} | {:.2} | {:.2} | {:.4} | {:.4} | {:.2} |\n",
-            r.seed,
-            r.hairstyle,
+    md += if refined { " back PSNR refined | back SSIM refined |\n" } else { "\n" };
+    md += &"| --- ".repeat(if refined { 9 } else { 7 });
+    md += "|\n";
+    let row = |label: &str, hair: &str, v: [f64; 7]| {
+        let mut line =
+            format!("| {label} | {hair} | {:.2} | {:.2} | {:.4} | {:.4} | {:.2} |", v[0], v[1], v[2], v[3], v[4]);
+        if refined {
+            line += &format!(" {:.2} | {:.4} |", v[5], v[6]);
+        }
+        line + "\n"
+    };
+    let values = |r: &SubjectResult| {
+        let (rp, rs) = r.refined.map_or((f64::NAN, f64::NAN), |s| (s.back_psnr, s.back_ssim));
+        [
             r.w_avg.back_psnr,
             r.inverted.back_psnr,
             r.w_avg.back_ssim,
             r.inverted.back_ssim,
-            r.inverted.front_psnr
-        );
+            r.inverted.front_psnr,
+            rp,
+            rs,
+        ]
+    };
+    for r in results {
+        md += &row(&r.seed.to_string(), &r.hairstyle, values(r));
     }
     let n = results.len().max(1) as f64;
-    let mean = |f: fn(&SubjectResult) -> f64| results.iter().map(f).sum::<f64>() / n;
-    md += &format!(
-        "| mean | | {:.2} | {:.2} | {:.4} | {:.4} | {:.2} |\n",
-        mean(|r| r.w_avg.back_psnr),
-        mean(|r| r.inverted.back_psnr),
-        mean(|r| r.w_avg.back_ssim),
-        mean(|r| r.inverted.back_ssim),
-        mean(|r| r.inverted.front_psnr)
-    );
+    let mut mean = [0.0; 7];
+    for r in results {
+        mean.iter_mut().zip(values(r)).for_each(|(m, v)| *m += v / n);
+    }
+    md += &row("mean", "", mean);
     md
 }
 
@@ -80,6 +95,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         invert,
         supersample: 3,
         frame: GeneratorFrame::PROCEDURAL,
+        refiner: args.refiner.as_ref().map(|p| checked_refiner(p, output_resolution(&g), &device)).transpose()?,
     };
     let (results, sheets) = evaluate_held_out(&g, &opts)?;
     let md = markdown(&results);

@@ -14,7 +14,7 @@ pub struct Reconstruct;
 pub const NAME: &str = "reconstruct";
 
 impl Stage for Reconstruct {
-    fn name(&self) -> &'static str {
+    fn name(&self) -> &str {
         NAME
     }
 

@@ -15,7 +15,7 @@ use burn::prelude::*;
 
 use super::outputs::{export_outputs, Metrics};
 use super::resources::Resources;
-use super::stage::{build_stage, validate_stages, StageContext, StageOutcome};
+use super::stage::{build_stage, planned_stages, validate_stages, StageContext, StageOutcome};
 use crate::avatar::config::FitConfig;
 use crate::avatar::evaluate::SplitScores;
 use crate::avatar::subject::{load_subject, Subject};
@@ -127,7 +127,7 @@ pub fn fit(opts: &FitOptions) -> anyhow::Result<FitSummary> {
         stop_at: opts.stop_at,
         warnings: Vec::new(),
     };
-    for name in &config.stages {
+    for name in &planned_stages(&config) {
         let mut stage = build_stage(name).map_err(|e| input_error(run_dir.join("config.toml"), e.to_string()))?;
         let outcome = stage.run(&mut ctx)?;
         crate::failpoint::reached_with(|| format!("stage-done:{name}"));

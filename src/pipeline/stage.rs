@@ -51,7 +51,7 @@ pub enum StageOutcome {
 /// One stage of the fit pipeline.
 pub trait Stage {
     /// The name used in `stages = [...]` and as the stage folder.
-    fn name(&self) -> &'static str;
+    fn name(&self) -> &str;
     /// Runs the stage, or reloads its artifacts when it is already complete.
     fn run(&mut self, ctx: &mut StageContext) -> anyhow::Result<StageOutcome>;
 }
@@ -74,15 +74,53 @@ pub const KNOWN_STAGES: [&str; 4] = [
     super::avatarback::refine::NAME,
 ];
 
-/// The stage registered under `name`.
+/// The stage registered under `name`: a known name, or an AvatarBack stage of a later round of the closed loop
+/// (`ssg-2`, `synthesize-2`, `refine-2`, …; see [`planned_stages`]).
 pub fn build_stage(name: &str) -> Result<Box<dyn Stage>, UnknownStage> {
-    match name {
-        super::reconstruct::NAME => Ok(Box::new(super::reconstruct::Reconstruct)),
-        super::avatarback::ssg::NAME => Ok(Box::new(super::avatarback::ssg::Ssg)),
-        super::avatarback::synthesize::NAME => Ok(Box::new(super::avatarback::synthesize::Synthesize)),
-        super::avatarback::refine::NAME => Ok(Box::new(super::avatarback::refine::Refine)),
-        other => Err(UnknownStage { name: other.to_string(), known: KNOWN_STAGES.join(", ") }),
+    use super::avatarback::{refine, ssg, synthesize};
+    let unknown = || UnknownStage { name: name.to_string(), known: KNOWN_STAGES.join(", ") };
+    let (base, round) = split_round(name).ok_or_else(unknown)?;
+    match base {
+        super::reconstruct::NAME if round == 1 => Ok(Box::new(super::reconstruct::Reconstruct)),
+        ssg::NAME => Ok(Box::new(ssg::Ssg { round })),
+        synthesize::NAME => Ok(Box::new(synthesize::Synthesize { round })),
+        refine::NAME => Ok(Box::new(refine::Refine { round })),
+        _ => Err(unknown()),
     }
+}
+
+/// `name` as (base name, round): `ssg` → (`ssg`, 1), `ssg-2` → (`ssg`, 2); `None` for a malformed round.
+fn split_round(name: &str) -> Option<(&str, usize)> {
+    match name.rsplit_once('-') {
+        Some((base, k)) if !k.is_empty() && k.bytes().all(|b| b.is_ascii_digit()) => {
+            let round: usize = k.parse().ok()?;
+            (round >= 2).then_some((base, round))
+        }
+        _ => Some((name, 1)),
+    }
+}
+
+/// The name of an AvatarBack stage in round `round` of the loop: the base name in round 1, `<base>-<round>` after.
+pub fn round_name(base: &str, round: usize) -> String {
+    if round <= 1 {
+        base.to_string()
+    } else {
+        format!("{base}-{round}")
+    }
+}
+
+/// The stages a run executes: the config's `stages`, then, for rounds 2…K of the closed loop
+/// (`avatarback.rounds`), its AvatarBack stages again under their round names — each round re-inverts the
+/// generator on renders of the avatar the previous round refined.
+pub fn planned_stages(cfg: &FitConfig) -> Vec<String> {
+    use super::avatarback::{refine, ssg, synthesize};
+    let looped: Vec<&String> =
+        cfg.stages.iter().filter(|s| [ssg::NAME, synthesize::NAME, refine::NAME].contains(&s.as_str())).collect();
+    let mut out = cfg.stages.clone();
+    for round in 2..=cfg.avatarback.rounds {
+        out.extend(looped.iter().map(|s| round_name(s, round)));
+    }
+    out
 }
 
 /// Checks every stage name of a config before anything runs.

@@ -20,7 +20,7 @@ use crate::files::{write_json, write_png};
 /// How one training stage runs.
 pub struct TrainingSpec<'a> {
     /// The stage name (its folder under the run).
-    pub stage: &'static str,
+    pub stage: &'a str,
     /// Views for the validation points of the curve (may be empty).
     pub eval_views: &'a [View],
     /// Validation every this many iterations (0: never during training).

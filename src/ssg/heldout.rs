@@ -20,6 +20,8 @@ use crate::metrics::ssim::ssim;
 use crate::prior::camera::orbit_label;
 use crate::prior::generator::Generator;
 use crate::prior::train::sheet::planar_to_image;
+use crate::ssg::gcfsr::restore::restore_raw;
+use crate::ssg::gcfsr::Gcfsr;
 
 /// Azimuths (degrees) of the scored back views: 90°, 112.5°, …, 270°.
 pub fn back_azimuths() -> Vec<f32> {
@@ -51,8 +53,19 @@ pub struct SubjectResult {
     pub w_avg: Scores,
     /// The inverted generator.
     pub inverted: Scores,
+    /// The inverted generator's raw back views restored by the refiner (when one is given).
+    pub refined: Option<RefinedScores>,
     /// PSNR per back azimuth of the inverted generator.
     pub inverted_back_psnr: Vec<f64>,
+}
+
+/// Back-view scores of the refiner's restoration of the inverted generator's raw views.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct RefinedScores {
+    /// Mean PSNR over the back views (dB).
+    pub back_psnr: f64,
+    /// Mean SSIM over the back views.
+    pub back_ssim: f64,
 }
 
 /// Settings of the measurement.
@@ -68,6 +81,8 @@ pub struct HeldOutOptions {
     pub supersample: u32,
     /// Head-model → generator frame.
     pub frame: GeneratorFrame,
+    /// A refiner (GCFSR) to score on the inverted generator's raw back views.
+    pub refiner: Option<Gcfsr>,
 }
 
 fn label(az: f32, el: f32, g: &Generator) -> [f32; 25] {
@@ -107,6 +122,19 @@ fn render_all(g: &Generator, ws: &Tensor<3>, cams: &[[f32; 25]]) -> Vec<Vec<f32>
         .collect()
 }
 
+fn refine_all(g: &Generator, ws: &Tensor<3>, cams: &[[f32; 25]], refiner: &Gcfsr) -> anyhow::Result<Vec<Vec<f32>>> {
+    let device = ws.device();
+    let res = refiner.config.out_size;
+    cams.iter()
+        .map(|c| {
+            let t = Tensor::<2>::from_data(TensorData::new(c.to_vec(), [1, 25]), &device);
+            let raw = render_views(g, ws.clone(), t).image_raw;
+            let img = restore_raw(refiner, raw, res)?.detach().add_scalar(1.0).mul_scalar(0.5);
+            Ok(img.try_into_vec_as::<f32>().expect("f32 image"))
+        })
+        .collect()
+}
+
 fn interleave(planar: &[f32]) -> Vec<f32> {
     let n = planar.len() / 3;
     (0..n).flat_map(|i| [planar[i], planar[n + i], planar[2 * n + i]]).collect()
@@ -129,7 +157,7 @@ fn score(renders: &[Vec<f32>], truth: &[InversionView]) -> (Vec<f64>, f64) {
 }
 
 /// Runs the measurement; returns per-subject results and, per subject, a sheet (rows: ground truth, w_avg,
-/// inverted; columns: the back azimuths).
+/// inverted, and refined when a refiner is given; columns: the back azimuths).
 pub fn evaluate_held_out(g: &Generator, opts: &HeldOutOptions) -> anyhow::Result<(Vec<SubjectResult>, Vec<RgbImage>)> {
     let head = generated();
     let res = g.arch.sr_blocks.last().map_or(g.settings.neural_rendering_resolution, |b| b.resolution);
@@ -164,8 +192,16 @@ pub fn evaluate_held_out(g: &Generator, opts: &HeldOutOptions) -> anyhow::Result
         let unit = |x: &[f32]| x.iter().map(|v| (v + 1.0) * 0.5).collect::<Vec<f32>>();
         let row = |imgs: &[Vec<f32>]| imgs.iter().map(|x| planar_to_image(x, res)).collect::<Vec<_>>();
         let truth_row: Vec<_> = back_gt.iter().map(|v| planar_to_image(&unit(&v.image), res)).collect();
-        sheets.push(crate::prior::train::sheet::sheet(vec![truth_row, row(&avg_r), row(&inv_r)]));
-        results.push(SubjectResult { seed, hairstyle, w_avg: at_avg, inverted, inverted_back_psnr: per_az });
+        let mut rows = vec![truth_row, row(&avg_r), row(&inv_r)];
+        let mut refined = None;
+        if let Some(refiner) = &opts.refiner {
+            let images = refine_all(&inv.generator, &inv.ws, &back, refiner)?;
+            let (rp, rs) = score(&images, &back_gt);
+            refined = Some(RefinedScores { back_psnr: rp.iter().sum::<f64>() / rp.len() as f64, back_ssim: rs });
+            rows.push(row(&images));
+        }
+        sheets.push(crate::prior::train::sheet::sheet(rows));
+        results.push(SubjectResult { seed, hairstyle, w_avg: at_avg, inverted, refined, inverted_back_psnr: per_az });
     }
     Ok((results, sheets))
 }

@@ -25,6 +25,9 @@ pub struct AvatarBackConfig {
     pub synthesize: SynthesizeConfig,
     /// The refinement with ASA.
     pub refine: RefineConfig,
+    /// Rounds K of the closed loop `ssg → synthesize → refine` (round k ≥ 2 re-inverts on renders of the avatar
+    /// round k − 1 refined; its stage folders are `ssg-k`, `synthesize-k`, `refine-k`).
+    pub rounds: usize,
 }
 
 impl Default for AvatarBackConfig {
@@ -36,6 +39,7 @@ impl Default for AvatarBackConfig {
             ssg: SsgConfig::default(),
             synthesize: SynthesizeConfig::default(),
             refine: RefineConfig::default(),
+            rounds: 1,
         }
     }
 }
@@ -127,11 +131,54 @@ pub struct RefineConfig {
     pub asa_lr: f64,
     /// Learn the alignment (false: pseudo views rendered through the fixed frame only; the ablation).
     pub asa: bool,
+    /// `staged`: the cached pseudo views of `synthesize` (the paper's procedure); `joint`: generated live in the
+    /// same autodiff graph as the avatar (`[avatarback.refine.joint]`).
+    pub mode: RefineMode,
+    /// Learning rates of the joint mode.
+    pub joint: JointConfig,
 }
 
 impl Default for RefineConfig {
     fn default() -> Self {
-        Self { iterations: 600, pseudo_weight: 0.01, head_weight: 0.5, asa_lr: 0.005, asa: true }
+        Self {
+            iterations: 600,
+            pseudo_weight: 0.01,
+            head_weight: 0.5,
+            asa_lr: 0.005,
+            asa: true,
+            mode: RefineMode::Staged,
+            joint: JointConfig::default(),
+        }
+    }
+}
+
+/// How `refine` gets its pseudo views.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RefineMode {
+    /// The images `synthesize` cached.
+    Staged,
+    /// Rendered live through the generator (and refiner) at every iteration, one backward for everything.
+    Joint,
+}
+
+/// The joint mode's own learning rates (Adam, constant; 0 freezes that part) and the anchor's weight.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct JointConfig {
+    /// Learning rate of the latent w.
+    pub w_lr: f64,
+    /// Learning rate of every generator weight.
+    pub generator_lr: f64,
+    /// Learning rate of every refiner weight.
+    pub refiner_lr: f64,
+    /// Weight of the anchor: the generator's L1 against the inversion's real views while w or its weights train.
+    pub anchor_weight: f64,
+}
+
+impl Default for JointConfig {
+    fn default() -> Self {
+        Self { w_lr: 1e-3, generator_lr: 1e-5, refiner_lr: 1e-5, anchor_weight: 1.0 }
     }
 }
 

@@ -2,7 +2,7 @@
 //! views of the subject plus renders of the current avatar at novel views — with every camera in the generator
 //! frame, and hands the latent and the tuned generator to the next stage.
 //!
-//! Real views are resampled to the generator's framing (`ssg::invert::views::view_from_camera`); the avatar renders
+//! Real views are reframed onto the generator's orbit (`ssg::invert::views::view_from_camera`); the avatar renders
 //! are made directly at generator cameras placed around the head at the first training timestep. The inversion is
 //! deterministic, so an interrupted stage simply runs again from the start; a completed one reloads its artifact.
 
@@ -19,14 +19,23 @@ use crate::prior::camera::orbit_label;
 use crate::prior::Generator;
 use crate::splat::render;
 use crate::ssg::invert::outputs::write_inversion;
-use crate::ssg::invert::views::view_from_camera;
+use crate::ssg::invert::views::{view_from_camera, Orbit};
 use crate::ssg::invert::{invert, InversionStep, InversionView};
 
 /// Name of the stage.
 pub const NAME: &str = "ssg";
 
-/// The stage.
-pub struct Ssg;
+/// The stage, in round `round` of the loop (1 = the first inversion, on the baseline's renders).
+pub struct Ssg {
+    /// Round of the closed loop.
+    pub round: usize,
+}
+
+impl Ssg {
+    fn folder(&self) -> String {
+        crate::pipeline::stage::round_name(NAME, self.round)
+    }
+}
 
 /// The generator's output side.
 pub fn output_resolution(g: &Generator) -> usize {
@@ -38,23 +47,43 @@ pub fn load_prior(path: &Path, avatar: &Avatar) -> anyhow::Result<Generator> {
     Generator::load(path, &avatar.head.device().clone().autodiff())
 }
 
+/// The generator's camera orbit.
+fn orbit(g: &Generator) -> Orbit {
+    Orbit { pivot: glam::Vec3::from(g.settings.avg_camera_pivot), radius: g.settings.avg_camera_radius }
+}
+
 fn interleaved(image: &Tensor<3>) -> Vec<f32> {
     image.clone().try_into_vec_as::<f32>().expect("f32 image")
 }
 
 /// The hybrid set: `real` views of timestep `t0` spread over the rig, then the avatar at the configured azimuths.
 pub fn hybrid_views(ctx: &StageContext, avatar: &Avatar, g: &Generator, t0: usize) -> Vec<InversionView> {
+    let mut out = real_views(ctx, avatar, g, t0);
+    out.extend(avatar_views(ctx, avatar, g, t0));
+    out
+}
+
+/// `ssg.real_views` real views of timestep `t0`, spread over the rig, resampled into the generator's framing.
+pub fn real_views(ctx: &StageContext, avatar: &Avatar, g: &Generator, t0: usize) -> Vec<InversionView> {
     let cfg = &ctx.config.avatarback;
     let res = output_resolution(g);
     let to_gen = world_to_generator(avatar, &cfg.frame, t0);
     let frame_views: Vec<&View> = ctx.subject.train.iter().filter(|v| v.timestep == t0).collect();
     let n = cfg.ssg.real_views.min(frame_views.len());
-    let mut out: Vec<InversionView> = (0..n)
+    (0..n)
         .map(|i| {
             let v = frame_views[i * frame_views.len() / n.max(1)];
-            view_from_camera(&v.name, &interleaved(&v.image), None, &v.camera, to_gen, res, [1.0; 3])
+            view_from_camera(&v.name, &interleaved(&v.image), None, &v.camera, to_gen, orbit(g), res, [1.0; 3])
         })
-        .collect();
+        .collect()
+}
+
+/// Renders of the avatar at timestep `t0` from generator cameras at `ssg.hybrid_azimuths`.
+fn avatar_views(ctx: &StageContext, avatar: &Avatar, g: &Generator, t0: usize) -> Vec<InversionView> {
+    let cfg = &ctx.config.avatarback;
+    let res = output_resolution(g);
+    let to_gen = world_to_generator(avatar, &cfg.frame, t0);
+    let mut out = Vec::new();
     let (pivot, radius) = (glam::Vec3::from(g.settings.avg_camera_pivot), g.settings.avg_camera_radius);
     let background = Tensor::<1>::ones([3], avatar.head.device());
     let opts = crate::pipeline::outputs::final_render_options(ctx.config);
@@ -63,8 +92,8 @@ pub fn hybrid_views(ctx: &StageContext, avatar: &Avatar, g: &Generator, t0: usiz
         let label = orbit_label(az.to_radians(), cfg.ssg.hybrid_elevation.to_radians(), pivot, radius);
         let Some(camera) = label_camera(avatar, &cfg.frame, t0, &label, res as u32) else { continue };
         let rgb = render(&gaussians, &camera, background.clone(), &opts, None).rgb;
-        let mut view =
-            view_from_camera(&format!("avatar {az}°"), &interleaved(&rgb), None, &camera, to_gen, res, [1.0; 3]);
+        let name = format!("avatar {az}°");
+        let mut view = view_from_camera(&name, &interleaved(&rgb), None, &camera, to_gen, orbit(g), res, [1.0; 3]);
         view.label = label;
         out.push(view);
     }
@@ -72,13 +101,14 @@ pub fn hybrid_views(ctx: &StageContext, avatar: &Avatar, g: &Generator, t0: usiz
 }
 
 impl Stage for Ssg {
-    fn name(&self) -> &'static str {
+    fn name(&self) -> &str {
         NAME
     }
 
     fn run(&mut self, ctx: &mut StageContext) -> anyhow::Result<StageOutcome> {
-        let dir = stage_dir(ctx.run_dir, NAME);
-        if is_done(ctx.run_dir, NAME) {
+        let name = self.folder();
+        let dir = stage_dir(ctx.run_dir, &name);
+        if is_done(ctx.run_dir, &name) {
             ctx.resources.generator = Some(InvertedGenerator::load(&dir)?);
             return Ok(StageOutcome::Completed);
         }
@@ -93,7 +123,7 @@ impl Stage for Ssg {
         let views = hybrid_views(ctx, &avatar, &g, t0);
         anyhow::ensure!(!views.is_empty(), "ssg: no views to invert (real_views = 0 and no hybrid azimuths)");
         let inv_cfg = &cfg.ssg.invert;
-        let bar = crate::progress::bar(ctx.progress, NAME, (inv_cfg.latent.steps + inv_cfg.weights.steps) as u64, 0);
+        let bar = crate::progress::bar(ctx.progress, &name, (inv_cfg.latent.steps + inv_cfg.weights.steps) as u64, 0);
         let mut on_step = |s: &InversionStep| {
             bar.inc(1);
             bar.set_message(format!("stage {} loss {:.4}", s.stage, s.loss));
@@ -108,11 +138,12 @@ impl Stage for Ssg {
             tuned: Some("generator.safetensors".into()),
             latent: inv.ws.clone().try_into_vec_as::<f32>().expect("f32 latent"),
             latent_shape: [rows, wd],
-            settings: serde_json::json!({ "timestep": t0, "views": views.len(), "invert": inv_cfg }),
+            settings: serde_json::json!({ "timestep": t0, "views": views.len(), "round": self.round, "invert": inv_cfg }),
         };
         artifact.save(&dir)?;
         let final_loss = inv.per_view.iter().map(|(_, l)| l).sum::<f64>() / inv.per_view.len().max(1) as f64;
-        mark_done(ctx.run_dir, NAME, &serde_json::json!({ "views": views.len(), "mean_final_loss": final_loss }))?;
+        let summary = serde_json::json!({ "views": views.len(), "mean_final_loss": final_loss, "round": self.round });
+        mark_done(ctx.run_dir, &name, &summary)?;
         ctx.resources.generator = Some(artifact);
         Ok(StageOutcome::Completed)
     }

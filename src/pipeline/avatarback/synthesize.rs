@@ -11,29 +11,32 @@ use super::frames::label_camera;
 use super::ssg::output_resolution;
 use crate::avatar::plot::contact_sheet;
 use crate::pipeline::artifacts::{InvertedGenerator, PseudoView, PseudoViews};
-use crate::pipeline::stage::{is_done, mark_done, stage_dir, Stage, StageContext, StageOutcome};
+use crate::pipeline::stage::{is_done, mark_done, round_name, stage_dir, Stage, StageContext, StageOutcome};
 use crate::prior::camera::orbit_label;
 use crate::prior::train::sheet::planar_to_image;
 use crate::prior::Generator;
-use crate::ssg::gcfsr::preprocess::{in_size_tensor, quantize_8bit};
-use crate::ssg::gcfsr::train::images::{planar_to_hwc, to_network};
-use crate::ssg::gcfsr::{imresize, Gcfsr, GcfsrKind, GcfsrNoise};
+use crate::ssg::gcfsr::restore::restore_raw;
+use crate::ssg::gcfsr::Gcfsr;
 use crate::ssg::invert::engine::render_views;
 
 /// Name of the stage.
 pub const NAME: &str = "synthesize";
 
-/// The stage.
-pub struct Synthesize;
+/// The stage, in round `round` of the loop (it reads the `ssg` stage of the same round).
+pub struct Synthesize {
+    /// Round of the closed loop.
+    pub round: usize,
+}
 
-/// The tuned generator and latent of an `ssg` artifact on `device`.
+/// The tuned generator and latent of the artifact of the `ssg` stage of round `round`, on `device`.
 pub fn subject_generator(
     ctx: &StageContext,
     artifact: &InvertedGenerator,
+    round: usize,
     device: &Device,
 ) -> anyhow::Result<(Generator, Tensor<3>)> {
     let path = match &artifact.tuned {
-        Some(t) => stage_dir(ctx.run_dir, super::ssg::NAME).join(t),
+        Some(t) => stage_dir(ctx.run_dir, &round_name(super::ssg::NAME, round)).join(t),
         None => artifact.base.clone(),
     };
     let g = Generator::load(&path, device)?;
@@ -42,23 +45,14 @@ pub fn subject_generator(
     Ok((g, ws))
 }
 
-/// The refiner's view: the generator's raw (ray-marched) image enlarged to the output size by MATLAB-style bicubic
-/// interpolation, 8-bit rounded, then restored — the input distribution the built-in refiner is trained on
-/// (`train-refiner`: low resolution → bicubic → refiner), standing in for the generator's own super-resolution.
-fn refine(refiner: &Gcfsr, raw: Tensor<4>, res: usize) -> anyhow::Result<Tensor<4>> {
-    let device = raw.device();
-    let r = raw.dims()[3];
-    let scale = res as f64 / r as f64;
-    let unit = raw.detach().clamp(-1.0, 1.0).add_scalar(1.0).mul_scalar(0.5);
-    let low = planar_to_hwc(&unit.try_into_vec_as::<f32>().expect("f32 image"), r, 3);
-    let mut up = imresize(&low, scale);
-    up.data.iter_mut().for_each(|x| *x = quantize_8bit(*x));
-    let input = to_network(&[&up], &device);
-    let in_size = match refiner.config.kind {
-        GcfsrKind::Controllable => Some(in_size_tensor(&[scale as f32], &device)),
-        GcfsrKind::Blind => None,
-    };
-    Ok(refiner.forward(input, in_size, &GcfsrNoise::Seeded(0))?.image)
+/// The refiner at `path`, which must restore to the generator's output side `res` (one line naming the file if not).
+pub fn checked_refiner(path: &std::path::Path, res: usize, device: &Device) -> anyhow::Result<Gcfsr> {
+    let r = Gcfsr::load(path, device)?;
+    if r.config.out_size != res {
+        let msg = format!("the refiner works at {}², the generator's views are {res}²", r.config.out_size);
+        return Err(crate::error::input_error(path, msg));
+    }
+    Ok(r)
 }
 
 fn to_rgb(image: Tensor<4>, res: usize) -> RgbImage {
@@ -76,13 +70,14 @@ fn to_mask(mask: Tensor<4>, res: usize) -> GrayImage {
 }
 
 impl Stage for Synthesize {
-    fn name(&self) -> &'static str {
+    fn name(&self) -> &str {
         NAME
     }
 
     fn run(&mut self, ctx: &mut StageContext) -> anyhow::Result<StageOutcome> {
-        let dir = stage_dir(ctx.run_dir, NAME);
-        if is_done(ctx.run_dir, NAME) {
+        let name = round_name(NAME, self.round);
+        let dir = stage_dir(ctx.run_dir, &name);
+        if is_done(ctx.run_dir, &name) {
             ctx.resources.pseudo_views = Some(PseudoViews::load(&dir)?);
             return Ok(StageOutcome::Completed);
         }
@@ -91,19 +86,9 @@ impl Stage for Synthesize {
             ctx.resources.generator.clone().ok_or_else(|| anyhow::anyhow!("synthesize needs the ssg stage first"))?;
         let cfg = ctx.config.avatarback.clone();
         let device = avatar.head.device().clone();
-        let (g, ws) = subject_generator(ctx, &artifact, &device)?;
+        let (g, ws) = subject_generator(ctx, &artifact, self.round, &device)?;
         let res = output_resolution(&g);
-        let refiner = match &cfg.refiner {
-            Some(p) => {
-                let r = Gcfsr::load(p, &device)?;
-                if r.config.out_size != res {
-                    let msg = format!("the refiner works at {}², the generator's views are {res}²", r.config.out_size);
-                    return Err(crate::error::input_error(p, msg));
-                }
-                Some(r)
-            }
-            None => None,
-        };
+        let refiner = cfg.refiner.as_ref().map(|p| checked_refiner(p, res, &device)).transpose()?;
         let t0 = artifact.settings["timestep"].as_u64().unwrap_or(0) as usize;
         let (pivot, radius) = (glam::Vec3::from(g.settings.avg_camera_pivot), g.settings.avg_camera_radius);
         let mut views = Vec::new();
@@ -112,7 +97,7 @@ impl Stage for Synthesize {
             let c = Tensor::<2>::from_data(TensorData::new(label.to_vec(), [1, 25]), &device);
             let out = render_views(&g, ws.clone(), c);
             let image = match &refiner {
-                Some(r) => refine(r, out.image_raw, res)?,
+                Some(r) => restore_raw(r, out.image_raw, res)?,
                 None => out.image,
             };
             let camera = label_camera(&avatar, &cfg.frame, t0, &label, res as u32)
@@ -131,7 +116,8 @@ impl Stage for Synthesize {
         pseudo.save(&dir)?;
         let frames: Vec<RgbImage> = pseudo.views.iter().map(|v| v.image.clone()).collect();
         crate::files::write_png(&dir.join("pseudo_views.png"), &contact_sheet(&frames, frames.len().min(9) as u32))?;
-        mark_done(ctx.run_dir, NAME, &serde_json::json!({ "views": pseudo.views.len(), "refiner": cfg.refiner }))?;
+        let summary = serde_json::json!({ "views": pseudo.views.len(), "refiner": cfg.refiner, "round": self.round });
+        mark_done(ctx.run_dir, &name, &summary)?;
         ctx.resources.pseudo_views = Some(pseudo);
         Ok(StageOutcome::Completed)
     }

@@ -8,7 +8,7 @@
 //! [`config`] reads the architecture off the shapes, [`conv`] and [`modulated`] hold the blocks, [`model`] the
 //! network, `encoder` / `decoder` / [`forward`] the forward pass, [`noise`] the StyleConv noise, [`io`] the
 //! weight files, [`init`] random initialisation, [`params`] parameters by name, and [`imresize`](mod@imresize) / [`preprocess`]
-//! the image preparation of GCFSR's inference scripts; [`train`] trains a small one as the built-in refiner. The upstream code is `hejingwenhejingwen/GCFSR`
+//! the image preparation of GCFSR's inference scripts, [`restore`] a refiner applied to a generator's raw view; [`train`] trains a small one as the built-in refiner. The upstream code is `hejingwenhejingwen/GCFSR`
 //! (`basicsr/archs/gcfsr_arch.py`), reimplemented here from its description in `tests/fixtures/gcfsr/README.md`.
 
 pub mod config;
@@ -25,6 +25,7 @@ pub mod modulated;
 pub mod noise;
 pub mod params;
 pub mod preprocess;
+pub mod restore;
 pub mod train;
 
 pub use config::{GcfsrConfig, GcfsrKind};

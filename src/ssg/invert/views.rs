@@ -1,11 +1,15 @@
 //! The views an inversion fits: an image, an optional mask and a camera label in the generator's frame, at the
 //! generator's output resolution.
 //!
-//! Any view is brought to the generator's framing by resampling it to the generator's intrinsics: the camera's pose
-//! is kept (its label is the pose mapped into the generator frame) and every target pixel looks up the source pixel
-//! on the same ray, u_src = fx_src·(u − c_gen)/f_gen + cx_src (bilinear). A square, centred crop resized to the
-//! output size is the special case of a view whose intrinsics already match up to scale; pixels that fall outside
-//! the source image become background with a zero mask. Sources: PanoHead's `dataset.json` (`labels`: pairs of an
+//! Any view is brought to the generator's framing by reframing it onto the generator's camera orbit: the camera is
+//! re-aimed at the pivot and moved along the line from the pivot to its centre to the orbit's radius, with PanoHead's
+//! intrinsics (so the head fills the frame exactly as in the generator's training views, whatever the real camera's
+//! distance and focal length), and the image is warped by the homography of the plane through the pivot facing the
+//! new camera: each target pixel's ray meets that plane, and the point is looked up in the source image (bilinear).
+//! Points off the plane shift by their parallax between the two centres of projection — for a head-sized object,
+//! a camera at 1 m and the generator's 2.7-unit orbit, about 1–2 pixels at the edge of a 64² view. A camera already
+//! on the orbit and aimed at the pivot is resampled exactly. Pixels that fall outside the source image become
+//! background with a zero mask. Sources: PanoHead's `dataset.json` (`labels`: pairs of an
 //! image name and its 25 values, PanoHead intrinsics; images are centre-cropped and resized, as PanoHead's projector
 //! does with LANCZOS) or any OpenCV camera with a similarity into the generator frame.
 
@@ -15,7 +19,7 @@ use glam::Mat4;
 use image::imageops::FilterType;
 
 use crate::error::input_error;
-use crate::prior::camera::{label_from_camera, PANOHEAD_FOCAL};
+use crate::prior::camera::{cam2world_look_at, label, panohead_intrinsics, PANOHEAD_FOCAL};
 use crate::splat::Camera;
 
 /// One view to fit.
@@ -123,18 +127,35 @@ fn planar(img: &image::Rgb32FImage, resolution: usize) -> Vec<f32> {
     out
 }
 
-/// A view from an OpenCV camera: the image (interleaved RGB in \[0, 1\], the camera's size) and optional mask are
-/// resampled to the generator's intrinsics at `resolution`², the pose mapped by `world_to_generator`.
+/// Where the generator's orbit is: its pivot and radius in the generator frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Orbit {
+    /// The point the cameras look at.
+    pub pivot: glam::Vec3,
+    /// Their distance from it.
+    pub radius: f32,
+}
+
+/// A view from an OpenCV camera: the image (interleaved RGB in \[0, 1\], the camera's size) and optional mask,
+/// reframed onto the generator's `orbit` at `resolution`² (module docs), the camera's world mapped into the
+/// generator frame by the similarity `world_to_generator`.
+#[allow(clippy::too_many_arguments)]
 pub fn view_from_camera(
     name: &str,
     rgb: &[f32],
     mask: Option<&[f32]>,
     camera: &Camera,
     world_to_generator: Mat4,
+    orbit: Orbit,
     resolution: usize,
     background: [f32; 3],
 ) -> InversionView {
     let (sw, sh) = (camera.width as usize, camera.height as usize);
+    let generator_to_world = world_to_generator.inverse();
+    let centre = world_to_generator.transform_point3(camera.world_to_camera.inverse().w_axis.truncate());
+    let origin = orbit.pivot + orbit.radius * (centre - orbit.pivot).normalize();
+    let c2w = cam2world_look_at(origin, orbit.pivot);
+    let (right, down, forward) = (c2w.x_axis.truncate(), c2w.y_axis.truncate(), c2w.z_axis.truncate());
     let f_gen = PANOHEAD_FOCAL * resolution as f32;
     let c_gen = 0.5 * resolution as f32;
     let n = resolution * resolution;
@@ -142,10 +163,17 @@ pub fn view_from_camera(
     let mut coverage = vec![0.0; n];
     for y in 0..resolution {
         for x in 0..resolution {
-            let u = camera.fx * ((x as f32 + 0.5 - c_gen) / f_gen) + camera.cx - 0.5;
-            let v = camera.fy * ((y as f32 + 0.5 - c_gen) / f_gen) + camera.cy - 0.5;
+            let ray = forward + right * ((x as f32 + 0.5 - c_gen) / f_gen) + down * ((y as f32 + 0.5 - c_gen) / f_gen);
+            let on_plane = origin + ray * ((orbit.pivot - origin).dot(forward) / ray.dot(forward));
+            let p = camera.world_to_camera.transform_point3(generator_to_world.transform_point3(on_plane));
             let i = y * resolution + x;
-            let inside = bilinear_weights(u, v, sw, sh);
+            let inside = if p.z > 1e-6 {
+                let u = camera.fx * p.x / p.z + camera.cx - 0.5;
+                let v = camera.fy * p.y / p.z + camera.cy - 0.5;
+                bilinear_weights(u, v, sw, sh)
+            } else {
+                Vec::new()
+            };
             let m = mask.map_or(1.0, |m| sample(&inside, |j| m[j]));
             let a = if inside.is_empty() { 0.0 } else { m };
             for c in 0..3 {
@@ -156,8 +184,7 @@ pub fn view_from_camera(
             coverage[i] = a;
         }
     }
-    let mut label = label_from_camera(camera, world_to_generator);
-    label[16..].copy_from_slice(&crate::prior::camera::panohead_intrinsics());
+    let label = label(c2w, panohead_intrinsics());
     InversionView { name: name.to_string(), resolution, image, mask: Some(coverage), label }
 }
 
