@@ -170,3 +170,31 @@ fn one_backward_reaches_avatar_alignment_latent_generator_and_refiner_on_wgpu() 
         one_backward_reaches_everything(&device, "wgpu");
     }
 }
+
+/// Pseudo-view cameras live in the head's frame: a camera behind the head at timestep 0, moved to timestep 1 with
+/// `follow_head`, sees the avatar posed at timestep 1 as the original camera saw it at timestep 0 (the back of the
+/// head does not change with expression), while the unmoved camera sees the head turned away.
+#[test]
+fn pseudo_cameras_follow_the_heads_rigid_pose_across_timesteps() {
+    use avatarback::pipeline::avatarback::frames::{follow_head, head_pose};
+    let device = avatarback::device::open(avatarback::device::Backend::Cpu).unwrap();
+    let subject = load_subject(capture(), HeadModel::procedural(&device), true).unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let avatar = Avatar::new(subject.head.clone(), &subject.flame, 1, &mut rng).unwrap();
+    let moved = (head_pose(&avatar, 0).inverse() * head_pose(&avatar, 1)).to_scale_rotation_translation();
+    assert!(moved.1.to_axis_angle().1 > 0.05, "the capture's head hardly moves between timesteps 0 and 1");
+    let orbit = orbit_label(180f32.to_radians(), 0.0, glam::Vec3::ZERO, 2.7);
+    let camera = label_camera(&avatar, &GeneratorFrame::PROCEDURAL, 0, &orbit, 48).unwrap();
+    let background = Tensor::<1>::from_floats(background_color(true), &device);
+    let opts = RenderOptions { sh_degree: 0, ..RenderOptions::default() };
+    let alpha = |t: usize, cam: &avatarback::splat::Camera| -> Vec<f32> {
+        let out = render(&avatar.pose_current(t), cam, background.clone(), &opts, None);
+        out.alpha.try_into_vec_as::<f32>().unwrap()
+    };
+    let mse = |a: &[f32], b: &[f32]| a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f32>() / a.len() as f32;
+    let reference = alpha(0, &camera);
+    let followed = mse(&alpha(1, &follow_head(&avatar, &camera, 0, 1)), &reference);
+    let fixed = mse(&alpha(1, &camera), &reference);
+    assert!(followed < 0.2 * fixed, "silhouette MSE: followed {followed:.5}, fixed camera {fixed:.5}");
+    eprintln!("back silhouette MSE between timesteps: camera following the head {followed:.5}, fixed {fixed:.5}");
+}

@@ -136,6 +136,9 @@ pub struct RefineConfig {
     pub mode: RefineMode,
     /// Learning rates of the joint mode.
     pub joint: JointConfig,
+    /// Pseudo views also supervise the other training timesteps, their cameras moved with the head's rigid pose
+    /// (false, the default: only the timestep the inversion used, as the paper does).
+    pub all_timesteps: bool,
 }
 
 impl Default for RefineConfig {
@@ -148,6 +151,7 @@ impl Default for RefineConfig {
             asa: true,
             mode: RefineMode::Staged,
             joint: JointConfig::default(),
+            all_timesteps: false,
         }
     }
 }

@@ -65,3 +65,19 @@ pub fn label_camera(
     camera.world_to_camera *= head_pose(avatar, timestep).inverse();
     Some(camera)
 }
+
+/// A camera placed around the head at timestep `from`, moved with the head to timestep `to` (the same camera in the
+/// head's frame): w2c · P(from) · P(to)⁻¹ with P the head pose.
+pub fn follow_head(avatar: &Avatar, camera: &Camera, from: usize, to: usize) -> Camera {
+    let mut moved = *camera;
+    moved.world_to_camera = camera.world_to_camera * head_pose(avatar, from) * head_pose(avatar, to).inverse();
+    moved
+}
+
+/// Every training timestep of `views` (sorted, unique).
+pub fn timesteps_of(views: &[crate::avatar::train::View]) -> Vec<usize> {
+    let mut t: Vec<usize> = views.iter().map(|v| v.timestep).collect();
+    t.sort_unstable();
+    t.dedup();
+    t
+}

@@ -4,11 +4,13 @@
 //! The learnt alignment is written as the stage's `Alignment` artifact.
 
 use super::config::{RefineConfig, RefineMode};
+use super::frames::{follow_head, timesteps_of};
 use super::joint::{JointInputs, JointPseudoViewLoss, PseudoCamera};
 use super::synthesize::{checked_refiner, subject_generator};
 use crate::asa::{AlignedPseudoViewLoss, HeadRegulariser};
 use crate::avatar::config::TrainConfig;
 use crate::avatar::terms::{LossTerm, LrSchedule};
+use crate::avatar::train::View;
 use crate::avatar::train::{background_color, Recipe, Trainer};
 use crate::pipeline::artifacts::Alignment;
 use crate::pipeline::stage::{round_name, stage_dir, Stage, StageContext, StageOutcome};
@@ -63,6 +65,8 @@ fn terms(
         return Ok(terms);
     }
     let views = pseudo.to_views(device, background_color(ctx.config.train.white_background));
+    let views =
+        if cfg.all_timesteps { at_every_timestep(avatar, &views, &timesteps_of(&ctx.subject.train)) } else { views };
     if cfg.asa {
         terms.push(Box::new(AlignedPseudoViewLoss::new(cfg.pseudo_weight, views, start, asa_schedule, device)));
     } else {
@@ -71,6 +75,22 @@ fn terms(
     let original = ctx.resources.baseline.as_ref().unwrap_or(avatar);
     terms.push(Box::new(HeadRegulariser::new(cfg.head_weight, original.head_values())));
     Ok(terms)
+}
+
+/// Each pseudo view at every training timestep, its camera moved with the head's rigid pose (the generator frame
+/// is the head's), in view-major order.
+fn at_every_timestep(avatar: &crate::avatar::Avatar, views: &[View], timesteps: &[usize]) -> Vec<View> {
+    views
+        .iter()
+        .flat_map(|v| {
+            timesteps.iter().map(move |&t| View {
+                camera: follow_head(avatar, &v.camera, v.timestep, t),
+                timestep: t,
+                name: format!("{} t{t}", v.name),
+                image: v.image.clone(),
+            })
+        })
+        .collect()
 }
 
 /// What the joint term renders with: the generator and latent of this round's `ssg`, the refiner, the pseudo
@@ -89,16 +109,21 @@ fn joint_inputs(
     let res = super::ssg::output_resolution(&generator);
     let refiner = cfg.refiner.as_ref().map(|p| checked_refiner(p, res, &ad)).transpose()?;
     let (pivot, radius) = (glam::Vec3::from(generator.settings.avg_camera_pivot), generator.settings.avg_camera_radius);
+    let avatar = ctx.resources.avatar.as_ref().ok_or_else(|| anyhow::anyhow!("refine needs an avatar"))?;
+    let all = timesteps_of(&ctx.subject.train);
     let cameras = pseudo
         .views
         .iter()
-        .map(|v| PseudoCamera {
-            label: orbit_label(v.azimuth_deg.to_radians(), v.pitch_deg.to_radians(), pivot, radius),
-            camera: v.camera,
-            timestep: v.timestep,
+        .flat_map(|v| {
+            let label = orbit_label(v.azimuth_deg.to_radians(), v.pitch_deg.to_radians(), pivot, radius);
+            let timesteps = if cfg.refine.all_timesteps { all.clone() } else { vec![v.timestep] };
+            timesteps.into_iter().map(move |t| PseudoCamera {
+                label,
+                camera: follow_head(avatar, &v.camera, v.timestep, t),
+                timestep: t,
+            })
         })
         .collect();
-    let avatar = ctx.resources.avatar.as_ref().ok_or_else(|| anyhow::anyhow!("refine needs an avatar"))?;
     let t0 = artifact.settings["timestep"].as_u64().unwrap_or(0) as usize;
     let anchors = super::ssg::real_views(ctx, avatar, &generator, t0);
     Ok(JointInputs { generator, ws, refiner, cameras, anchors, start })
