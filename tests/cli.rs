@@ -326,6 +326,25 @@ fn invert_and_train_prior_reject_bad_views_priors_and_configs() {
         "training seeds",
     );
     assert!(files_under(&runs).is_empty(), "a run folder was left behind: {:?}", files_under(&runs));
+
+    // eval-prior: a malformed --run, and a folder that is no finished run.
+    let eval_out = dir.path().join("eval");
+    let eval = |extra: &[&str]| {
+        let mut a = vec!["eval-prior", "--prior", tiny, "--subjects", "1", "--out", s(&eval_out)];
+        a.extend_from_slice(extra);
+        a.into_iter().map(String::from).collect::<Vec<_>>()
+    };
+    let empty_run = format!("1000000={}", s(dir.path()));
+    let cases: [(Vec<String>, &str, &str); 3] = [
+        (eval(&["--run", "1000000"]), "--run", "SEED=RUN_DIR"),
+        (eval(&["--run", "x=runs/a"]), "--run", "not a number"),
+        (eval(&["--run", &empty_run]), "--run", "not a finished AvatarBack run"),
+    ];
+    for (args, names, says) in cases {
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        rejects(names, &args, None, names, says);
+        assert!(!eval_out.exists(), "{names}: an output folder was left behind");
+    }
 }
 
 #[test]

@@ -34,6 +34,10 @@ pub struct Args {
     /// A refiner (GCFSR weights) to score on the inverted generator's back views (with vs without).
     #[arg(long)]
     pub refiner: Option<PathBuf>,
+    /// A `fit` run of a held-out subject's capture, as SEED=RUN_DIR (repeatable): its baseline and final avatar
+    /// are scored from the same back cameras.
+    #[arg(long = "run", value_name = "SEED=RUN_DIR")]
+    pub runs: Vec<String>,
     /// Output folder.
     #[arg(long, default_value = "runs/eval-prior")]
     pub out: PathBuf,
@@ -79,7 +83,46 @@ fn markdown(results: &[SubjectResult]) -> String {
         mean.iter_mut().zip(values(r)).for_each(|(m, v)| *m += v / n);
     }
     md += &row("mean", "", mean);
+    md + &fitted_table(results)
+}
+
+/// Back views of `fit`'s avatars beside the inverted prior's, for the subjects with a run.
+fn fitted_table(results: &[SubjectResult]) -> String {
+    let with_runs: Vec<&SubjectResult> = results.iter().filter(|r| r.fitted.is_some()).collect();
+    if with_runs.is_empty() {
+        return String::new();
+    }
+    let mut md = String::from(
+        "\n| seed | hair | back PSNR / SSIM baseline avatar | AvatarBack avatar | inverted prior | inverted + refiner |\n\
+         | --- | --- | --- | --- | --- | --- |\n",
+    );
+    let cell = |p: f64, s: f64| format!("{p:.2} / {s:.4}");
+    for r in with_runs {
+        let [base, done] = r.fitted.expect("filtered");
+        let refined = r.refined.map_or("n/a".to_string(), |x| cell(x.back_psnr, x.back_ssim));
+        md += &format!(
+            "| {} | {} | {} | {} | {} | {} |\n",
+            r.seed,
+            r.hairstyle,
+            cell(base.back_psnr, base.back_ssim),
+            cell(done.back_psnr, done.back_ssim),
+            cell(r.inverted.back_psnr, r.inverted.back_ssim),
+            refined
+        );
+    }
     md
+}
+
+/// `SEED=RUN_DIR` → (seed, folder); the folder must hold a finished run with a baseline.
+fn parse_run(arg: &str) -> anyhow::Result<(u64, PathBuf)> {
+    let bad = |msg: &str| crate::error::input_error("--run", format!("{arg:?}: {msg}"));
+    let (seed, dir) = arg.split_once('=').ok_or_else(|| bad("expected SEED=RUN_DIR"))?;
+    let seed: u64 = seed.parse().map_err(|_| bad("the seed is not a number"))?;
+    let dir = PathBuf::from(dir);
+    if !dir.join("baseline/point_cloud.ply").is_file() || !dir.join("point_cloud.ply").is_file() {
+        return Err(bad("not a finished AvatarBack run (no baseline/point_cloud.ply and point_cloud.ply)"));
+    }
+    Ok((seed, dir))
 }
 
 /// Runs the measurement and writes its files.
@@ -96,6 +139,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         supersample: 3,
         frame: GeneratorFrame::PROCEDURAL,
         refiner: args.refiner.as_ref().map(|p| checked_refiner(p, output_resolution(&g), &device)).transpose()?,
+        runs: args.runs.iter().map(|r| parse_run(r)).collect::<anyhow::Result<_>>()?,
     };
     let (results, sheets) = evaluate_held_out(&g, &opts)?;
     let md = markdown(&results);

@@ -187,9 +187,20 @@ fn export_comparison(
     let back = crate::avatar::subject::load_back_views(data_dir, &device, white)?;
     let mut columns: Vec<(crate::avatar::train::View, f32)> =
         subject.val.first().map(|v| (v.clone(), 0.0)).into_iter().collect();
+    columns.extend(rig_edge_view(subject).map(|v| (v, crate::data::rig::front_angles(RIG_EDGE_CAMERA).0)));
     columns.extend(back.into_iter().zip(super::comparison::back_azimuths(data_dir)));
     let sheet = super::comparison::comparison_sheet(&columns, baseline, completed, pseudo, &background, &opts);
     crate::files::write_png(&run_dir.join("comparison.png"), &sheet)
+}
+
+/// The rig camera at the edge of the frontal arc (azimuth 60°), shown after the front in `comparison.png`.
+const RIG_EDGE_CAMERA: usize = 7;
+
+/// The first training timestep's view of [`RIG_EDGE_CAMERA`], when the capture is the procedural rig's.
+fn rig_edge_view(subject: &Subject) -> Option<crate::avatar::train::View> {
+    let t0 = subject.train.iter().map(|v| v.timestep).min()?;
+    let suffix = format!("_{RIG_EDGE_CAMERA:02}.png");
+    subject.train.iter().find(|v| v.timestep == t0 && v.name.ends_with(&suffix)).cloned()
 }
 
 /// The dataset folder (the procedural capture is made first when the run has none) and the subject read from it.

@@ -55,6 +55,9 @@ pub struct SubjectResult {
     pub inverted: Scores,
     /// The inverted generator's raw back views restored by the refiner (when one is given).
     pub refined: Option<RefinedScores>,
+    /// `fit`'s avatars of this subject's capture from the same back cameras (when a run is given): the
+    /// GaussianAvatars baseline and the final avatar.
+    pub fitted: Option<[RefinedScores; 2]>,
     /// PSNR per back azimuth of the inverted generator.
     pub inverted_back_psnr: Vec<f64>,
 }
@@ -83,6 +86,8 @@ pub struct HeldOutOptions {
     pub frame: GeneratorFrame,
     /// A refiner (GCFSR) to score on the inverted generator's raw back views.
     pub refiner: Option<Gcfsr>,
+    /// `fit` run folders of held-out seeds (`capture --population-seed`), scored from the same back cameras.
+    pub runs: std::collections::BTreeMap<u64, std::path::PathBuf>,
 }
 
 fn label(az: f32, el: f32, g: &Generator) -> [f32; 25] {
@@ -157,7 +162,8 @@ fn score(renders: &[Vec<f32>], truth: &[InversionView]) -> (Vec<f64>, f64) {
 }
 
 /// Runs the measurement; returns per-subject results and, per subject, a sheet (rows: ground truth, w_avg,
-/// inverted, and refined when a refiner is given; columns: the back azimuths).
+/// inverted, refined when a refiner is given, then the run's baseline and final avatar when a run is given;
+/// columns: the back azimuths).
 pub fn evaluate_held_out(g: &Generator, opts: &HeldOutOptions) -> anyhow::Result<(Vec<SubjectResult>, Vec<RgbImage>)> {
     let head = generated();
     let res = g.arch.sr_blocks.last().map_or(g.settings.neural_rendering_resolution, |b| b.resolution);
@@ -200,8 +206,28 @@ pub fn evaluate_held_out(g: &Generator, opts: &HeldOutOptions) -> anyhow::Result
             refined = Some(RefinedScores { back_psnr: rp.iter().sum::<f64>() / rp.len() as f64, back_ssim: rs });
             rows.push(row(&images));
         }
+        let mut fitted = None;
+        if let Some(run) = opts.runs.get(&seed) {
+            let device = inv.ws.device().inner();
+            let mut pair = Vec::new();
+            for ply in ["baseline/point_cloud.ply", "point_cloud.ply"] {
+                let images = super::fitted_views::fitted_views(run, ply, &back, &opts.frame, res, &device)?;
+                let (p, s) = score(&images, &back_gt);
+                pair.push(RefinedScores { back_psnr: p.iter().sum::<f64>() / p.len() as f64, back_ssim: s });
+                rows.push(row(&images));
+            }
+            fitted = Some([pair[0], pair[1]]);
+        }
         sheets.push(crate::prior::train::sheet::sheet(rows));
-        results.push(SubjectResult { seed, hairstyle, w_avg: at_avg, inverted, refined, inverted_back_psnr: per_az });
+        results.push(SubjectResult {
+            seed,
+            hairstyle,
+            w_avg: at_avg,
+            inverted,
+            refined,
+            fitted,
+            inverted_back_psnr: per_az,
+        });
     }
     Ok((results, sheets))
 }

@@ -2,9 +2,11 @@
 //! that sharpens its views.
 //!
 //! [`invert`] is the multi-view PTI engine (latent, then weights) on any set of views with cameras; [`heldout`]
-//! measures a prior by inverting held-out population subjects from their frontal rig; [`gcfsr`] is a port of
+//! measures a prior by inverting held-out population subjects from their frontal rig, [`fitted_views`] renders
+//! `fit`'s avatars of the same subjects from the same cameras; [`gcfsr`] is a port of
 //! GCFSR, the generative face super-resolution network used as the refiner of the pseudo back views.
 
+pub mod fitted_views;
 pub mod gcfsr;
 pub mod heldout;
 pub mod invert;
