@@ -123,6 +123,7 @@ fn the_avatarback_stages_run_end_to_end_and_resume_after_sigkill() {
     assert!(back.z < pivot.z - 1.5, "the 180° view is not behind the head: {back} vs pivot {pivot}");
     let a = Alignment::load(&run.join("refine")).unwrap();
     assert!(a.scale.iter().chain(&a.rotation).chain(&a.translation).all(|v| v.is_finite()));
+    fitted_views_land_on_the_head(&run, &data);
 
     use std::os::unix::process::ExitStatusExt;
     // ckpt-00000012 is written only by refine (12 iterations; reconstruct writes 5, 10, …, 30).
@@ -227,4 +228,48 @@ fn two_rounds_of_the_closed_loop_in_the_joint_mode_run_and_resume_after_sigkill(
             assert!(a == b, "{point}: {f} differs after SIGKILL and resume");
         }
     }
+}
+
+/// `eval-prior --run`'s view of fit's avatars (`ssg::fitted_views`): the baseline rendered from the generator camera
+/// of the capture's front validation view (that view reframed onto the generator's orbit) covers the head where the
+/// reframed photograph shows it.
+fn fitted_views_land_on_the_head(run: &Path, data: &Path) {
+    use avatarback::avatar::subject::load_subject;
+    use avatarback::data::population::GeneratorFrame;
+    use avatarback::head::HeadModel;
+    use avatarback::ssg::invert::views::{view_from_camera, Orbit};
+    use rand::SeedableRng;
+    let device = burn::prelude::Device::flex();
+    let subject = load_subject(data, HeadModel::procedural(&device), true).unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+    let posed_by = avatarback::avatar::Avatar::new(subject.head.clone(), &subject.flame, 0, &mut rng).unwrap();
+    let t0 = subject.train.iter().map(|v| v.timestep).min().unwrap();
+    let val = subject.val.iter().find(|v| v.timestep == t0).expect("a validation view at the first timestep");
+    let frame = GeneratorFrame::PROCEDURAL;
+    let to_gen = avatarback::pipeline::avatarback::frames::world_to_generator(&posed_by, &frame, t0);
+    let orbit = Orbit { pivot: glam::Vec3::ZERO, radius: 2.7 };
+    let rgb: Vec<f32> = val.image.clone().try_into_vec_as::<f32>().unwrap();
+    let photo = view_from_camera("val", &rgb, None, &val.camera, to_gen, orbit, 32, [1.0; 3]);
+    let seen = avatarback::ssg::fitted_views::fitted_views(
+        run,
+        "baseline/point_cloud.ply",
+        &[photo.label],
+        &frame,
+        32,
+        &device,
+    )
+    .unwrap()
+    .remove(0);
+    let n = 32 * 32;
+    let head = |planar: &[f32], unit: bool| -> Vec<bool> {
+        (0..n)
+            .map(|i| (0..3).any(|c| if unit { planar[c * n + i] } else { (planar[c * n + i] + 1.0) * 0.5 } < 0.85))
+            .collect()
+    };
+    let (a, b) = (head(&seen, true), head(&photo.image, false));
+    let inter = a.iter().zip(&b).filter(|(x, y)| **x && **y).count() as f32;
+    let union = a.iter().zip(&b).filter(|(x, y)| **x || **y).count() as f32;
+    assert!(union > 50.0, "no head in either view");
+    assert!(inter / union > 0.7, "head silhouettes overlap by {:.2} (IoU)", inter / union);
+    eprintln!("fitted view vs reframed photograph: silhouette IoU {:.3} over {union} pixels", inter / union);
 }

@@ -1,7 +1,7 @@
 //! A fitted avatar of a held-out subject seen from the generator's cameras, so `eval-prior` can put the inverted
 //! prior's back views beside those of `fit`'s avatars on the same subject's capture (`capture --population-seed`).
 //!
-//! A run folder holds the avatar posed at its first training timestep as world-space 3DGS PLYs
+//! A run folder (its dataset from `run.json`) holds the avatar posed at its first training timestep as world-space 3DGS PLYs
 //! (`baseline/point_cloud.ply`, the GaussianAvatars baseline, and `point_cloud.ply`, the final avatar). The
 //! generator's cameras are placed around the head at that timestep ([`label_camera`]: the canonical frame moved
 //! by the head's rigid pose, which the capture's tracked head parameters give), so the renders show the same side
@@ -20,6 +20,15 @@ use crate::pipeline::avatarback::frames::label_camera;
 use crate::splat::ply::read_ply;
 use crate::splat::{render, RenderOptions};
 
+/// The dataset a run trained on: `run.json`'s `data`, or the run's own `data/` when it made its capture.
+fn data_of(run: &Path) -> anyhow::Result<std::path::PathBuf> {
+    let path = run.join("run.json");
+    let text = std::fs::read_to_string(&path).map_err(|e| crate::error::input_error(&path, e.to_string()))?;
+    let record: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| crate::error::input_error(&path, e.to_string()))?;
+    Ok(record["data"].as_str().map_or_else(|| run.join("data"), std::path::PathBuf::from))
+}
+
 /// Renders (planar RGB in \[0, 1\], `resolution`²) of the PLY `ply` of the run at `run` from each label.
 pub fn fitted_views(
     run: &Path,
@@ -29,7 +38,7 @@ pub fn fitted_views(
     resolution: usize,
     device: &Device,
 ) -> anyhow::Result<Vec<Vec<f32>>> {
-    let subject = load_subject(&run.join("data"), HeadModel::procedural(device), true)?;
+    let subject = load_subject(&data_of(run)?, HeadModel::procedural(device), true)?;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
     let posed_by = Avatar::new(subject.head.clone(), &subject.flame, 0, &mut rng)?;
     let t0 = subject.train.iter().map(|v| v.timestep).min().unwrap_or(0);
