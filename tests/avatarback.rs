@@ -132,13 +132,7 @@ fn the_avatarback_stages_run_end_to_end_and_resume_after_sigkill() {
         let killed = fit(dir.path(), &data, &out, Some(point));
         assert_eq!(killed.status.signal(), Some(9), "{point}: not killed ({:?})", killed.status);
         let run_dir = dir.path().join(&out).join("ab");
-        let resumed = std::process::Command::new(BIN)
-            .args(["fit", "--quiet", "--resume"])
-            .arg(&run_dir)
-            .env_remove(avatarback::failpoint::KILL_AT_VAR)
-            .output()
-            .unwrap();
-        assert!(resumed.status.success(), "{point}: {}", String::from_utf8_lossy(&resumed.stderr));
+        resume(&run_dir, point);
         if point.starts_with("write:") {
             let done: serde_json::Value =
                 serde_json::from_slice(&std::fs::read(run_dir.join("refine/done.json")).unwrap()).unwrap();

@@ -7,7 +7,6 @@ use std::path::PathBuf;
 use crate::data::population::GeneratorFrame;
 use crate::device::{open, Backend};
 use crate::files::{write_json, write_png};
-use crate::pipeline::avatarback::ssg::output_resolution;
 use crate::pipeline::avatarback::synthesize::checked_refiner;
 use crate::prior::Generator;
 use crate::ssg::heldout::{back_azimuths, evaluate_held_out, HeldOutOptions, SubjectResult};
@@ -138,7 +137,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         invert,
         supersample: 3,
         frame: GeneratorFrame::PROCEDURAL,
-        refiner: args.refiner.as_ref().map(|p| checked_refiner(p, output_resolution(&g), &device)).transpose()?,
+        refiner: args.refiner.as_ref().map(|p| checked_refiner(p, g.output_resolution(), &device)).transpose()?,
         runs: args.runs.iter().map(|r| parse_run(r)).collect::<anyhow::Result<_>>()?,
     };
     let (results, sheets) = evaluate_held_out(&g, &opts)?;

@@ -59,7 +59,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     cfg.weights.steps = args.weight_steps.unwrap_or(cfg.weights.steps);
     let device = open(args.device)?.autodiff();
     let g = Generator::load(&args.prior, &device)?;
-    let resolution = g.arch.sr_blocks.last().map_or(g.settings.neural_rendering_resolution, |b| b.resolution);
+    let resolution = g.output_resolution();
     let views = load_panohead_dataset(&args.views, args.masks.as_deref(), resolution)?;
     let total = (cfg.latent.steps + cfg.weights.steps) as u64;
     let bar = crate::progress::bar(!args.quiet, "invert", total, 0);

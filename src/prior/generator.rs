@@ -236,6 +236,11 @@ impl Generator {
         }
     }
 
+    /// Side of the generator's output image: the last super-resolution block's, else the neural rendering's.
+    pub fn output_resolution(&self) -> usize {
+        self.arch.sr_blocks.last().map_or(self.settings.neural_rendering_resolution, |b| b.resolution)
+    }
+
     /// Number of learnable parameters.
     pub fn parameter_count(&self) -> usize {
         self.num_params()

@@ -166,7 +166,7 @@ fn score(renders: &[Vec<f32>], truth: &[InversionView]) -> (Vec<f64>, f64) {
 /// columns: the back azimuths).
 pub fn evaluate_held_out(g: &Generator, opts: &HeldOutOptions) -> anyhow::Result<(Vec<SubjectResult>, Vec<RgbImage>)> {
     let head = generated();
-    let res = g.arch.sr_blocks.last().map_or(g.settings.neural_rendering_resolution, |b| b.resolution);
+    let res = g.output_resolution();
     let rig: Vec<[f32; 25]> = (0..FRONT_CAMERAS).map(front_angles).map(|(a, e)| label(a, e, g)).collect();
     let back: Vec<[f32; 25]> = back_azimuths().into_iter().map(|a| label(a, 0.0, g)).collect();
     let front: Vec<[f32; 25]> = HELD_OUT_FRONT.iter().map(|&(a, e)| label(a, e, g)).collect();

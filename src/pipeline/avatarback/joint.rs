@@ -22,7 +22,7 @@ use crate::metrics::l1_loss;
 use crate::pipeline::artifacts::Alignment;
 use crate::prior::Generator;
 use crate::splat::Camera;
-use crate::ssg::gcfsr::restore::restore_raw_in_graph;
+use crate::ssg::gcfsr::restore::{bicubic_tensor, restore_raw_in_graph};
 use crate::ssg::gcfsr::Gcfsr;
 use crate::ssg::invert::engine::render_views;
 use crate::ssg::invert::InversionView;
@@ -60,6 +60,8 @@ pub struct JointPseudoViewLoss {
     cfg: JointConfig,
     inputs: JointInputs,
     res: usize,
+    /// The refiner's bicubic enlargement of the raw image (built once).
+    enlarge: Tensor<2>,
     params: Vec<TermParameter>,
     w_index: Option<usize>,
     generator_layout: Option<ModuleLayout>,
@@ -103,7 +105,9 @@ impl JointPseudoViewLoss {
         if refiner_layout.is_none() {
             inputs.refiner = inputs.refiner.map(Module::no_grad);
         }
-        Self { weight, cfg, inputs, res, params, w_index, generator_layout, refiner_layout }
+        let raw = inputs.generator.settings.neural_rendering_resolution;
+        let enlarge = bicubic_tensor(raw, res, &inputs.ws.device());
+        Self { weight, cfg, inputs, res, enlarge, params, w_index, generator_layout, refiner_layout }
     }
 
     /// The current similarity.
@@ -166,7 +170,7 @@ impl JointPseudoViewLoss {
             (Some(r), layout) => {
                 let refiner = layout.as_ref().map_or_else(|| r.clone(), |l| with_parameters(r, l, leaves));
                 let raw = out.image_raw.clone().narrow(0, 0, 1);
-                restore_raw_in_graph(&refiner, raw, res).expect("refiner size checked when the stage starts")
+                restore_raw_in_graph(&refiner, raw, &self.enlarge).expect("refiner size checked when the stage starts")
             }
             (None, _) => out.image.clone().narrow(0, 0, 1),
         };

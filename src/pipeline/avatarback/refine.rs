@@ -106,7 +106,7 @@ fn joint_inputs(
     let artifact = ctx.resources.generator.as_ref().ok_or_else(|| anyhow::anyhow!("joint refine needs ssg first"))?;
     let ad = device.clone().autodiff();
     let (generator, ws) = subject_generator(ctx, artifact, round, &ad)?;
-    let res = super::ssg::output_resolution(&generator);
+    let res = generator.output_resolution();
     let refiner = cfg.refiner.as_ref().map(|p| checked_refiner(p, res, &ad)).transpose()?;
     let (pivot, radius) = (glam::Vec3::from(generator.settings.avg_camera_pivot), generator.settings.avg_camera_radius);
     let avatar = ctx.resources.avatar.as_ref().ok_or_else(|| anyhow::anyhow!("refine needs an avatar"))?;

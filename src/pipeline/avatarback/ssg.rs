@@ -37,11 +37,6 @@ impl Ssg {
     }
 }
 
-/// The generator's output side.
-pub fn output_resolution(g: &Generator) -> usize {
-    g.arch.sr_blocks.last().map_or(g.settings.neural_rendering_resolution, |b| b.resolution)
-}
-
 /// Loads the configured prior on the autodiff twin of the avatar's device.
 pub fn load_prior(path: &Path, avatar: &Avatar) -> anyhow::Result<Generator> {
     Generator::load(path, &avatar.head.device().clone().autodiff())
@@ -66,7 +61,7 @@ pub fn hybrid_views(ctx: &StageContext, avatar: &Avatar, g: &Generator, t0: usiz
 /// `ssg.real_views` real views of timestep `t0`, spread over the rig, resampled into the generator's framing.
 pub fn real_views(ctx: &StageContext, avatar: &Avatar, g: &Generator, t0: usize) -> Vec<InversionView> {
     let cfg = &ctx.config.avatarback;
-    let res = output_resolution(g);
+    let res = g.output_resolution();
     let to_gen = world_to_generator(avatar, &cfg.frame, t0);
     let frame_views: Vec<&View> = ctx.subject.train.iter().filter(|v| v.timestep == t0).collect();
     let n = cfg.ssg.real_views.min(frame_views.len());
@@ -81,7 +76,7 @@ pub fn real_views(ctx: &StageContext, avatar: &Avatar, g: &Generator, t0: usize)
 /// Renders of the avatar at timestep `t0` from generator cameras at `ssg.hybrid_azimuths`.
 fn avatar_views(ctx: &StageContext, avatar: &Avatar, g: &Generator, t0: usize) -> Vec<InversionView> {
     let cfg = &ctx.config.avatarback;
-    let res = output_resolution(g);
+    let res = g.output_resolution();
     let to_gen = world_to_generator(avatar, &cfg.frame, t0);
     let mut out = Vec::new();
     let (pivot, radius) = (glam::Vec3::from(g.settings.avg_camera_pivot), g.settings.avg_camera_radius);

@@ -8,7 +8,6 @@ use burn::prelude::*;
 use image::{GrayImage, Luma, RgbImage};
 
 use super::frames::label_camera;
-use super::ssg::output_resolution;
 use crate::avatar::plot::contact_sheet;
 use crate::pipeline::artifacts::{InvertedGenerator, PseudoView, PseudoViews};
 use crate::pipeline::stage::{is_done, mark_done, round_name, stage_dir, Stage, StageContext, StageOutcome};
@@ -87,7 +86,7 @@ impl Stage for Synthesize {
         let cfg = ctx.config.avatarback.clone();
         let device = avatar.head.device().clone();
         let (g, ws) = subject_generator(ctx, &artifact, self.round, &device)?;
-        let res = output_resolution(&g);
+        let res = g.output_resolution();
         let refiner = cfg.refiner.as_ref().map(|p| checked_refiner(p, res, &device)).transpose()?;
         let t0 = artifact.settings["timestep"].as_u64().unwrap_or(0) as usize;
         let (pivot, radius) = (glam::Vec3::from(g.settings.avg_camera_pivot), g.settings.avg_camera_radius);

@@ -49,13 +49,21 @@ pub fn bicubic_matrix(r: usize, scale: f64) -> (usize, Vec<f32>) {
     (out, m)
 }
 
-/// [`restore_raw`] inside the autodiff graph: gradients reach the raw image and the refiner's weights.
-pub fn restore_raw_in_graph(refiner: &Gcfsr, raw: Tensor<4>, res: usize) -> Result<Tensor<4>, super::GcfsrError> {
+/// [`bicubic_matrix`] from `r` to `res` pixels as a tensor on `device`, for [`restore_raw_in_graph`].
+pub fn bicubic_tensor(r: usize, res: usize, device: &Device) -> Tensor<2> {
+    let (out, weights) = bicubic_matrix(r, res as f64 / r as f64);
+    Tensor::from_data(TensorData::new(weights, [out, r]), device)
+}
+
+/// [`restore_raw`] inside the autodiff graph, with the enlargement `a` of [`bicubic_tensor`]: gradients reach the
+/// raw image and the refiner's weights.
+pub fn restore_raw_in_graph(refiner: &Gcfsr, raw: Tensor<4>, a: &Tensor<2>) -> Result<Tensor<4>, super::GcfsrError> {
     let device = raw.device();
     let [n, c, r, _] = raw.dims();
-    let scale = res as f64 / r as f64;
-    let (out, weights) = bicubic_matrix(r, scale);
-    let a = Tensor::<2>::from_data(TensorData::new(weights, [out, r]), &device);
+    let [out, cols] = a.dims();
+    assert_eq!(cols, r, "the enlargement matrix is for {cols}² raw images, the generator's are {r}²");
+    let scale = out as f64 / r as f64;
+    let a = a.clone();
     let rows = a.clone().reshape([1, 1, out, r]).expand([n, c, out, r]);
     let cols = a.transpose().reshape([1, 1, r, out]).expand([n, c, r, out]);
     let unit = raw.clamp(-1.0, 1.0).add_scalar(1.0).mul_scalar(0.5);
