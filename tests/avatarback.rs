@@ -5,53 +5,13 @@
 
 mod common;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use avatarback::avatar::FitConfig;
-use avatarback::data::capture::{make_procedural_subject, CaptureConfig};
 use avatarback::pipeline::artifacts::{Alignment, PseudoViews};
+use common::tiny_run::{capture, config};
 
 const BIN: &str = env!("CARGO_BIN_EXE_avatarback");
-
-fn capture(root: &Path) -> PathBuf {
-    let dir = root.join("capture");
-    let cfg = CaptureConfig {
-        scale: 0.08,
-        timesteps: 2,
-        test_timesteps: 1,
-        back_views: 2,
-        supersample: 1,
-        ..CaptureConfig::small(5)
-    };
-    make_procedural_subject(&cfg, &dir).expect("capture");
-    dir
-}
-
-fn config() -> FitConfig {
-    let mut cfg = FitConfig::demo();
-    cfg.name = "ab".into();
-    cfg.stages = ["reconstruct", "ssg", "synthesize", "refine"].map(String::from).to_vec();
-    let t = &mut cfg.train;
-    t.iterations = 30;
-    t.position_lr_max_steps = 30;
-    t.densify_from_iter = 100_000;
-    t.sh_increase_interval = 10;
-    cfg.checkpoint.interval = 5;
-    cfg.eval.interval = 0;
-    cfg.eval.turntable_frames = 2;
-    cfg.eval.turntable_resolution = 16;
-    let ab = &mut cfg.avatarback;
-    ab.prior = PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/panohead/tiny_a.safetensors"));
-    ab.refiner = Some(PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/models/refiner/refiner.safetensors")));
-    ab.ssg.real_views = 2;
-    ab.ssg.hybrid_azimuths = vec![80.0];
-    ab.ssg.invert.w_avg_samples = 64;
-    ab.ssg.invert.latent.steps = 3;
-    ab.ssg.invert.weights.steps = 2;
-    ab.synthesize.azimuth_step = 90.0;
-    ab.refine.iterations = 12;
-    cfg
-}
 
 fn fit(dir: &Path, data: &Path, out: &str, kill_at: Option<&str>) -> std::process::Output {
     fit_with(&config(), dir, data, out, kill_at)

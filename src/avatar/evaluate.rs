@@ -59,12 +59,18 @@ pub fn turntable_cameras(centre: Vec3, cfg: &EvalConfig) -> Vec<(f32, Camera)> {
     (0..n)
         .map(|i| {
             let azimuth = 360.0 * i as f32 / n as f32;
-            let a = azimuth.to_radians();
-            let eye = centre + cfg.turntable_distance * Vec3::new(a.sin(), 0.0, a.cos());
-            let r = cfg.turntable_resolution;
-            (azimuth, Camera::look_at(eye, centre, Vec3::Y, r, r, cfg.turntable_focal, cfg.turntable_focal))
+            (azimuth, orbit_camera(centre, azimuth, cfg.turntable_resolution, cfg))
         })
         .collect()
+}
+
+/// The turntable's camera at `azimuth_deg` (0° = facing the face, +z; 90° = from +x) rendering `resolution`²
+/// pixels, its focal length scaled from the turntable's so the head fills the frame alike at any size.
+pub fn orbit_camera(centre: Vec3, azimuth_deg: f32, resolution: u32, cfg: &EvalConfig) -> Camera {
+    let a = azimuth_deg.to_radians();
+    let eye = centre + cfg.turntable_distance * Vec3::new(a.sin(), 0.0, a.cos());
+    let focal = cfg.turntable_focal * resolution as f32 / cfg.turntable_resolution.max(1) as f32;
+    Camera::look_at(eye, centre, Vec3::Y, resolution, resolution, focal, focal)
 }
 
 /// Mean world position of the avatar's Gaussians at `timestep` (the turntable centre).

@@ -13,6 +13,7 @@ pub mod config;
 pub mod densify;
 pub mod evaluate;
 pub mod export;
+pub mod import;
 pub mod model;
 pub mod optim;
 pub mod plot;

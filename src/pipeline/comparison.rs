@@ -39,29 +39,28 @@ pub fn comparison_sheet(
     opts: &RenderOptions,
 ) -> RgbImage {
     let (w, h) = columns.first().map_or((1, 1), |(v, _)| (v.camera.width, v.camera.height));
-    let nearest = |az: f32| -> RgbImage {
-        let best = pseudo.and_then(|p| {
-            p.views.iter().min_by(|a, b| angle_gap(a.azimuth_deg, az).total_cmp(&angle_gap(b.azimuth_deg, az)))
-        });
-        match best {
-            Some(v) if angle_gap(v.azimuth_deg, az) <= 25.0 => {
-                let side = w.min(h);
-                let square = image::imageops::resize(&v.image, side, side, FilterType::Triangle);
-                let mut cell = RgbImage::from_pixel(w, h, image::Rgb([255, 255, 255]));
-                image::imageops::overlay(&mut cell, &square, i64::from((w - side) / 2), i64::from((h - side) / 2));
-                cell
-            }
-            _ => RgbImage::from_pixel(w, h, image::Rgb([255, 255, 255])),
-        }
-    };
     let mut rows: Vec<Vec<RgbImage>> = vec![Vec::new(); 4];
     for (view, az) in columns {
         rows[0].push(image_of(&view.image));
         rows[1].push(image_of(&render_view(baseline, view, background, opts)));
         rows[2].push(image_of(&render_view(completed, view, background, opts)));
-        rows[3].push(nearest(*az));
+        rows[3].push(nearest_pseudo_cell(pseudo, *az, w, h));
     }
     contact_sheet(&rows.concat(), columns.len().max(1) as u32)
+}
+
+/// The pseudo view nearest to `azimuth` (within 25°), centred on a white `w × h` cell; blank when none is.
+pub fn nearest_pseudo_cell(pseudo: Option<&PseudoViews>, azimuth: f32, w: u32, h: u32) -> RgbImage {
+    let best = pseudo.and_then(|p| {
+        p.views.iter().min_by(|a, b| angle_gap(a.azimuth_deg, azimuth).total_cmp(&angle_gap(b.azimuth_deg, azimuth)))
+    });
+    let mut cell = RgbImage::from_pixel(w, h, image::Rgb([255, 255, 255]));
+    if let Some(v) = best.filter(|v| angle_gap(v.azimuth_deg, azimuth) <= 25.0) {
+        let side = w.min(h);
+        let square = image::imageops::resize(&v.image, side, side, FilterType::Triangle);
+        image::imageops::overlay(&mut cell, &square, i64::from((w - side) / 2), i64::from((h - side) / 2));
+    }
+    cell
 }
 
 fn angle_gap(a: f32, b: f32) -> f32 {

@@ -65,6 +65,15 @@ pub fn recorded_backend(run_dir: &Path) -> Option<Backend> {
     serde_json::from_str::<RunRecord>(&text).ok()?.device
 }
 
+/// The inputs a run folder recorded: its dataset folder and the head model file (`None`: the procedural head).
+pub fn recorded_inputs(run_dir: &Path) -> anyhow::Result<(PathBuf, Option<PathBuf>)> {
+    let path = run_dir.join("run.json");
+    let text =
+        std::fs::read_to_string(&path).map_err(|e| input_error(&path, format!("not a run folder (cannot read: {e})")))?;
+    let record: RunRecord = serde_json::from_str(&text).map_err(|e| input_error(&path, e.to_string()))?;
+    Ok((record.data.unwrap_or_else(|| run_dir.join("data")), record.head_model))
+}
+
 /// What a finished (or interrupted) run reports.
 #[derive(Debug, Clone)]
 pub struct FitSummary {

@@ -20,15 +20,6 @@ use crate::pipeline::avatarback::frames::label_camera;
 use crate::splat::ply::read_ply;
 use crate::splat::{render, RenderOptions};
 
-/// The dataset a run trained on: `run.json`'s `data`, or the run's own `data/` when it made its capture.
-fn data_of(run: &Path) -> anyhow::Result<std::path::PathBuf> {
-    let path = run.join("run.json");
-    let text = std::fs::read_to_string(&path).map_err(|e| crate::error::input_error(&path, e.to_string()))?;
-    let record: serde_json::Value =
-        serde_json::from_str(&text).map_err(|e| crate::error::input_error(&path, e.to_string()))?;
-    Ok(record["data"].as_str().map_or_else(|| run.join("data"), std::path::PathBuf::from))
-}
-
 /// Renders (planar RGB in \[0, 1\], `resolution`²) of the PLY `ply` of the run at `run` from each label.
 pub fn fitted_views(
     run: &Path,
@@ -38,7 +29,7 @@ pub fn fitted_views(
     resolution: usize,
     device: &Device,
 ) -> anyhow::Result<Vec<Vec<f32>>> {
-    let subject = load_subject(&data_of(run)?, HeadModel::procedural(device), true)?;
+    let subject = load_subject(&crate::pipeline::run::recorded_inputs(run)?.0, HeadModel::procedural(device), true)?;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
     let posed_by = Avatar::new(subject.head.clone(), &subject.flame, 0, &mut rng)?;
     let t0 = subject.train.iter().map(|v| v.timestep).min().unwrap_or(0);

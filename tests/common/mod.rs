@@ -2,6 +2,8 @@
 
 #![allow(dead_code)] // each test binary uses its own subset
 
+pub mod tiny_run;
+
 use std::path::{Path, PathBuf};
 
 /// Copies the folder `src` into `dst` (created), recursively.
