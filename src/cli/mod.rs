@@ -9,6 +9,7 @@ pub mod eval_refiner;
 pub mod fit;
 pub mod generate;
 pub mod invert;
+pub mod judge;
 pub mod render;
 pub mod train_prior;
 pub mod train_refiner;
@@ -46,6 +47,9 @@ pub enum Command {
     /// Benchmarks: renderer and generator speed and memory.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
+    /// VLM judge of back-head renders: send judge packets to an OpenAI-compatible server, or score saved answers.
+    #[command(subcommand)]
+    Judge(judge::JudgeCommand),
 }
 
 /// Runs the parsed command.
@@ -61,5 +65,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::TrainRefiner(args) => train_refiner::run(args),
         Command::EvalRefiner(args) => eval_refiner::run(args),
         Command::Bench(cmd) => bench::run(cmd),
+        Command::Judge(cmd) => judge::run(cmd),
     }
 }

@@ -6,6 +6,7 @@
 //! ([`loss::ssim_tensor`], [`loss::dssim_loss`], [`loss::l1_loss`]) compute the same SSIM in burn tensor ops so the
 //! training loss is differentiable on every backend.
 
+pub mod judge;
 pub mod loss;
 pub mod psnr;
 pub mod ssim;
