@@ -27,7 +27,7 @@ pub struct SendArgs {
     /// Judge packet folders.
     #[arg(long, num_args = 1.., required = true)]
     pub packets: Vec<PathBuf>,
-    /// API base URL (…/v1); defaults to $OPENAI_BASE_URL, else https://api.openai.com/v1.
+    /// API base URL (…/v1); defaults to $OPENAI_BASE_URL, else `https://api.openai.com/v1`.
     #[arg(long)]
     pub endpoint: Option<String>,
     /// Model to request instead of the one in the packet (e.g. a local vLLM's served model name).

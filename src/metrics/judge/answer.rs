@@ -44,9 +44,8 @@ pub fn parse_response(text: &str, view: u32) -> Result<JudgedView, String> {
     if choice.get("finish_reason").and_then(Value::as_str) == Some("length") {
         return Err("the answer was cut off by the token limit (finish_reason \"length\")".into());
     }
-    let content = match message.get("content") {
-        Some(Value::String(c)) => c,
-        _ => return Err("missing field `choices[0].message.content` (the answer text) in the response".into()),
+    let Some(Value::String(content)) = message.get("content") else {
+        return Err("missing field `choices[0].message.content` (the answer text) in the response".into());
     };
     let parsed: Value = serde_json::from_str(content.trim())
         .map_err(|e| format!("the answer is not JSON ({e}): {:?}", truncate(content, 80)))?;

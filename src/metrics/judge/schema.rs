@@ -107,7 +107,7 @@ pub fn answer_schema_json() -> String {
     serde_json::to_string_pretty(&answer_schema()).expect("the schema serialises")
 }
 
-/// Checks `answer` against [`answer_schema`] and that it grades `expected_view`; the error says what is wrong.
+/// Checks `answer` against the schema of [`answer_schema_json`] and that it grades `expected_view`; the error says what is wrong.
 pub fn validate_answer(answer: &Value, expected_view: u32) -> Result<Answer, String> {
     let obj = answer.as_object().ok_or_else(|| format!("the answer is {}, not a JSON object", kind(answer)))?;
     only_keys(obj, &["view", "scores", "rationale"], "the answer")?;
