@@ -1,4 +1,5 @@
-//! Image metrics: PSNR and SSIM as GaussianAvatars and 3DGS compute them, plus the differentiable D-SSIM training loss.
+//! Image metrics: PSNR and SSIM as GaussianAvatars and 3DGS compute them, the differentiable D-SSIM training loss, and
+//! LPIPS v0.1 ([`lpips`], AlexNet or VGG16 with user-supplied weights, differentiable too).
 //!
 //! The host functions (\[`psnr`\], \[`ssim`\]) score finished renders against ground truth for `metrics.json` and follow
 //! docs/evaluation.md exactly (images clamped to [0, 1], PSNR as the mean of per-channel PSNRs or over the whole
@@ -7,6 +8,7 @@
 //! training loss is differentiable on every backend.
 
 pub mod loss;
+pub mod lpips;
 pub mod psnr;
 pub mod ssim;
 pub mod window;
