@@ -46,8 +46,9 @@ impl Default for AvatarBackConfig {
 
 impl AvatarBackConfig {
     /// Checks, before anything runs, the files the listed stages will read: the prior (when `ssg` runs) must be a
-    /// generator weights file of a consistent architecture with finite values, the refiner (when `synthesize` runs
-    /// with one) a GCFSR file. Problems are one-line errors naming the file.
+    /// generator weights file of a consistent architecture with finite values (and the LPIPS weights, when the
+    /// inversion loss has an LPIPS term, an LPIPS file), the refiner (when `synthesize` runs with one) a GCFSR file.
+    /// Problems are one-line errors naming the file.
     pub fn check_inputs(&self, stages: &[String]) -> anyhow::Result<()> {
         let has = |name: &str| stages.iter().any(|s| s == name);
         if has(super::ssg::NAME) {
@@ -55,6 +56,7 @@ impl AvatarBackConfig {
             let arch = crate::prior::Architecture::from_shapes(&weights, &self.prior)?;
             arch.check(&self.prior)?;
             weights.validate(&arch.keys(), &self.prior)?;
+            crate::ssg::invert::loss::perceptual_net(&self.ssg.invert.loss, &burn::prelude::Device::flex())?;
         }
         if let (true, Some(refiner)) = (has(super::synthesize::NAME), &self.refiner) {
             crate::ssg::gcfsr::Gcfsr::load(refiner, &burn::prelude::Device::flex())?;

@@ -1,5 +1,7 @@
 //! The settings of a multi-view PTI inversion, with PanoHead's projector values as defaults (docs/generator.md §14).
 
+use std::path::PathBuf;
+
 /// Which latent space stage 1 optimises.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
@@ -67,8 +69,10 @@ impl Default for WeightStage {
     }
 }
 
-/// Weights of the inversion loss. LPIPS needs converted weights (`lpips` names the file); without it the
-/// substitute terms (multi-scale L1 and D-SSIM) stand in for the perceptual distance.
+/// Weights of the inversion loss. PanoHead's projector uses 0.1·MSE plus a VGG16 perceptual distance (weight 1);
+/// here that distance is LPIPS v0.1 (`lpips`, with the converted weights file `lpips_weights`, VGG16 or AlexNet as
+/// the file holds). It is off by default because no trained weights ship with the program; multi-scale L1 and
+/// D-SSIM stand in for it then and may be combined with it.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct InversionLoss {
@@ -78,6 +82,12 @@ pub struct InversionLoss {
     pub multiscale_l1: f32,
     /// Weight of D-SSIM.
     pub dssim: f32,
+    /// Weight of LPIPS between the super-resolved image and the target, both area-downsampled to 256² when larger
+    /// (as PanoHead's projector does); 0 = off (PanoHead: 1 with VGG16).
+    pub lpips: f32,
+    /// LPIPS weights (`scripts/convert_lpips.py`); required when `lpips` > 0.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lpips_weights: Option<PathBuf>,
     /// Weight of mean((w − w_avg)²) in stage 1 (PanoHead: 1).
     pub w_reg: f32,
     /// Weight of the L1 between the generator's mask and a view's mask, where the view has one.
@@ -86,7 +96,7 @@ pub struct InversionLoss {
 
 impl Default for InversionLoss {
     fn default() -> Self {
-        Self { mse: 0.1, multiscale_l1: 1.0, dssim: 0.5, w_reg: 1.0, mask_l1: 0.1 }
+        Self { mse: 0.1, multiscale_l1: 1.0, dssim: 0.5, lpips: 0.0, lpips_weights: None, w_reg: 1.0, mask_l1: 0.1 }
     }
 }
 

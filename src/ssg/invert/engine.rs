@@ -12,7 +12,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use super::config::{EarlyStop, InvertConfig, LatentSpace};
-use super::loss::{mask_at, view_losses, ViewTargets};
+use super::loss::{mask_at, perceptual_net, perceptual_size, view_losses, ViewTargets};
 use super::views::InversionView;
 use crate::prior::camera::sampler_label;
 use crate::prior::config::{NoiseMode, Sampling};
@@ -159,6 +159,20 @@ pub fn invert(
 ) -> anyhow::Result<Inversion> {
     anyhow::ensure!(!views.is_empty(), "no views to invert");
     let device = g.mapping.w_avg.device();
+    let lpips = perceptual_net(&cfg.loss, &device)?;
+    if let Some(net) = &lpips {
+        let side = perceptual_size(views[0].resolution);
+        if side < net.min_size() {
+            return Err(crate::error::input_error(
+                "loss.lpips",
+                format!(
+                    "LPIPS-{} needs images of at least {}²; the views are {side}² after resizing",
+                    net.net(),
+                    net.min_size()
+                ),
+            ));
+        }
+    }
     let stats = latent_statistics(&g, cfg.w_avg_samples, cfg.w_avg_seed);
     let labels = adapted_labels(&g, views, &stats, cfg.camera_adaptation);
     let raw = g.settings.neural_rendering_resolution;
@@ -189,7 +203,7 @@ pub fn invert(
         let (targets, c) = batch(views, &labels, &pick(i), raw, &device);
         let out = render_views(&g, ws, c);
         let reg = (w.clone() - w_avg.clone()).square().mean().mul_scalar(cfg.loss.w_reg);
-        let loss = view_losses(&out, &targets, &cfg.loss).mean() + reg;
+        let loss = view_losses(&out, &targets, &cfg.loss, lpips.as_ref()).mean() + reg;
         let value = loss.clone().into_scalar::<f32>() as f64;
         let grads = loss.backward();
         adam.begin_step();
@@ -210,7 +224,7 @@ pub fn invert(
     for i in 0..cfg.weights.steps {
         let (targets, c) = batch(views, &labels, &pick(cfg.latent.steps + i), raw, &device);
         let out = render_views(&g, pivot.clone(), c);
-        let loss = view_losses(&out, &targets, &cfg.loss).mean();
+        let loss = view_losses(&out, &targets, &cfg.loss, lpips.as_ref()).mean();
         let value = loss.clone().into_scalar::<f32>() as f64;
         let grads = loss.backward();
         adam.begin_step();
@@ -223,7 +237,7 @@ pub fn invert(
         }
     }
 
-    let per_view = final_losses(&g, &pivot, views, &labels, raw, cfg);
+    let per_view = final_losses(&g, &pivot, views, &labels, raw, cfg, lpips.as_ref());
     Ok(Inversion { ws: pivot, generator: g, labels, curve, per_view })
 }
 
@@ -235,13 +249,14 @@ fn final_losses(
     labels: &[[f32; 25]],
     raw: usize,
     cfg: &InvertConfig,
+    lpips: Option<&crate::metrics::lpips::Lpips>,
 ) -> Vec<(String, f64)> {
     let device = ws.device();
     (0..views.len())
         .map(|i| {
             let (targets, c) = batch(views, labels, &[i], raw, &device);
             let out = render_views(g, ws.clone(), c);
-            let loss = view_losses(&out, &targets, &cfg.loss).into_scalar::<f32>() as f64;
+            let loss = view_losses(&out, &targets, &cfg.loss, lpips).into_scalar::<f32>() as f64;
             (views[i].name.clone(), loss)
         })
         .collect()
