@@ -1,4 +1,5 @@
-//! `avatarback bench`: speed and memory benchmarks that print their figures (never timed tests).
+//! `avatarback bench`: speed and memory benchmarks that print their figures (never timed tests); `bench lpips` lives
+//! in [`super::bench_lpips`].
 
 use std::path::PathBuf;
 
@@ -14,6 +15,8 @@ pub enum BenchCommand {
     Render(RenderArgs),
     /// PanoHead generator: tiny forward and PTI step, released-configuration forward.
     Prior(crate::prior::bench::PriorBenchArgs),
+    /// LPIPS: forward and forward+backward at 256² and 512² with a given weights file.
+    Lpips(super::bench_lpips::LpipsBenchArgs),
 }
 
 /// Arguments of `bench render`.
@@ -54,6 +57,7 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
     match cmd {
         BenchCommand::Render(args) => run_render(args),
         BenchCommand::Prior(args) => crate::prior::bench::run_prior_bench(args),
+        BenchCommand::Lpips(args) => super::bench_lpips::run(args),
     }
 }
 
