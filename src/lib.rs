@@ -9,12 +9,14 @@
 //! Modules follow the architecture: [`splat`] renders Gaussians, [`head`] is the parametric head model, [`avatar`]
 //! binds and trains Gaussians on it, [`pipeline`] runs the stages of a fit, [`prior`] is the tri-plane generator,
 //! [`ssg`] turns it into the subject's generator (inversion and the GCFSR refiner), [`asa`] aligns the avatar with it,
-//! [`data`] reads and writes datasets, [`metrics`] scores images, [`cli`] is the command line; [`files`] writes
+//! [`data`] reads and writes datasets, [`metrics`] scores images, [`animate`] drives a trained avatar with
+//! motion from elsewhere and [`export`] hands it to other tools, [`cli`] is the command line; [`files`] writes
 //! outputs atomically, [`progress`] draws progress bars, [`run_folder`] keeps a training command's run folder, [`error`] classifies errors for exit codes and
 //! [`failpoint`] lets tests crash the process.
 //! [`wgsl`] launches the hand-written WGSL passes of the renderer and the generator, and [`bench_util`] holds what
 //! the two benchmarks share.
 
+pub mod animate;
 pub mod asa;
 pub mod avatar;
 pub mod bench_util;
@@ -22,6 +24,7 @@ pub mod cli;
 pub mod data;
 pub mod device;
 pub mod error;
+pub mod export;
 pub mod failpoint;
 pub mod files;
 pub mod head;

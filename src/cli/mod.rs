@@ -2,10 +2,12 @@
 
 use clap::{Parser, Subcommand};
 
+pub mod animate;
 pub mod bench;
 pub mod capture;
 pub mod eval_prior;
 pub mod eval_refiner;
+pub mod export;
 pub mod fit;
 pub mod generate;
 pub mod invert;
@@ -43,6 +45,10 @@ pub enum Command {
     TrainRefiner(train_refiner::Args),
     /// Score a refiner on held-out population seeds against its input and plain bicubic.
     EvalRefiner(eval_refiner::Args),
+    /// Drive a run's avatar with a motion (dataset, flame_param.npz or run): PNG frames, GIF, MP4.
+    Animate(animate::Args),
+    /// Export a run's avatar: GaussianAvatars folder, posed 3DGS PLY, or posed mesh OBJ.
+    Export(export::Args),
     /// Benchmarks: renderer and generator speed and memory.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -60,6 +66,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::TrainPrior(args) => train_prior::run(args),
         Command::TrainRefiner(args) => train_refiner::run(args),
         Command::EvalRefiner(args) => eval_refiner::run(args),
+        Command::Animate(args) => animate::run(args),
+        Command::Export(args) => export::run(args),
         Command::Bench(cmd) => bench::run(cmd),
     }
 }
