@@ -391,8 +391,8 @@ fn side_by_side_shows_the_baseline_left_and_the_final_avatar_right() {
 }
 
 /// Bad input: a missing run, a motion whose expression size does not fit the head model, a camera index the
-/// dataset lacks, side by side without a baseline, a zero resolution — each exits with 2 and one line naming the
-/// problem, and leaves no output folder (nor a temporary one) behind.
+/// dataset lacks, side by side without a baseline, a zero resolution, a full disk — each exits with 2 and one line
+/// naming the problem, and leaves no output folder (nor a temporary one) behind.
 #[test]
 fn bad_inputs_exit_2_with_one_line_and_no_partial_output() {
     let dir = tempdir();
@@ -418,6 +418,17 @@ fn bad_inputs_exit_2_with_one_line_and_no_partial_output() {
         assert!(err.starts_with("error: ") && err.contains(says), "{what}: {err}");
         assert!(!out.exists(), "{what}: output written");
     }
+    // A full disk (files limited to 64 KiB, SIGXFSZ ignored so writes fail with EFBIG) is reported the same way.
+    let full = dir.path().join("full");
+    let limited = std::process::Command::new("bash")
+        .args(["-c", "trap '' XFSZ; ulimit -f 64; exec \"$0\" \"$@\"", BIN, "animate", "--quiet", "--run", run])
+        .args(["--motion", subject, "--frames", "12", "--resolution", "200x200", "--out", s(&full)])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&limited.stderr);
+    assert_eq!(limited.status.code(), Some(2), "full disk: {err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "full disk: {err}");
+    assert!(err.contains("cannot write") && !full.exists(), "full disk: {err}");
     let leftovers: Vec<_> = std::fs::read_dir(dir.path())
         .unwrap()
         .flatten()

@@ -61,7 +61,7 @@ impl FrameWriter {
         let file = File::create(&gif_path).with_context(|| format!("cannot create {}", gif_path.display()))?;
         let gif_file = SharedFile(Arc::new(Mutex::new(BufWriter::new(file))));
         let mut gif = GifEncoder::new_with_speed(gif_file.clone(), 10);
-        gif.set_repeat(Repeat::Infinite).context("cannot start the GIF")?;
+        gif.set_repeat(Repeat::Infinite).map_err(|e| write_error(e, &gif_path))?;
         let mut notes = Vec::new();
         let mp4 = match Mp4Pipe::spawn(dir, width, height, fps) {
             Ok(pipe) => Some(pipe),
@@ -81,7 +81,7 @@ impl FrameWriter {
         let rgba: RgbaImage = image::DynamicImage::ImageRgb8(image.clone()).into_rgba8();
         if let Some(gif) = self.gif.as_mut() {
             gif.encode_frame(image::Frame::from_parts(rgba, 0, 0, delay))
-                .with_context(|| format!("cannot write {}", self.dir.join(names::GIF).display()))?;
+                .map_err(|e| write_error(e, &self.dir.join(names::GIF)))?;
         }
         if let Some(note) = self.mp4.as_mut().and_then(|p| p.write(image.as_raw()).err()) {
             self.mp4 = None; // stops ffmpeg
@@ -121,8 +121,18 @@ fn write_png_fast(path: &Path, image: &RgbImage) -> anyhow::Result<()> {
     let mut out = BufWriter::new(file);
     PngEncoder::new_with_quality(&mut out, CompressionType::Fast, FilterType::Adaptive)
         .write_image(image.as_raw(), image.width(), image.height(), image::ExtendedColorType::Rgb8)
-        .with_context(|| format!("cannot write {}", path.display()))?;
+        .map_err(|e| write_error(e, path))?;
     out.flush().with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// An encoder's error on `path`; an I/O failure (a full disk, an unwritable folder) stays an `io::Error` in the
+/// chain, so the binary reports it as bad input (exit code 2).
+fn write_error(e: image::ImageError, path: &Path) -> anyhow::Error {
+    let what = format!("cannot write {}", path.display());
+    match e {
+        image::ImageError::IoError(io) => anyhow::Error::new(io).context(what),
+        other => anyhow::anyhow!("{what}: {other}"),
+    }
 }
 
 /// A buffered file the GIF encoder owns a handle to while the writer keeps another, so that the final flush — after
