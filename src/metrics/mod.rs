@@ -1,4 +1,6 @@
-//! Image metrics: PSNR and SSIM as GaussianAvatars and 3DGS compute them, plus the differentiable D-SSIM training loss.
+//! Image metrics: PSNR and SSIM as GaussianAvatars and 3DGS compute them, plus the differentiable D-SSIM training loss,
+//! and the distribution-level FID and KID ([`fid`]: pytorch-fid's Inception-v3 pool3 features, Fréchet and kernel
+//! distances).
 //!
 //! The host functions (\[`psnr`\], \[`ssim`\]) score finished renders against ground truth for `metrics.json` and follow
 //! docs/evaluation.md exactly (images clamped to [0, 1], PSNR as the mean of per-channel PSNRs or over the whole
@@ -6,6 +8,7 @@
 //! ([`loss::ssim_tensor`], [`loss::dssim_loss`], [`loss::l1_loss`]) compute the same SSIM in burn tensor ops so the
 //! training loss is differentiable on every backend.
 
+pub mod fid;
 pub mod loss;
 pub mod psnr;
 pub mod ssim;
