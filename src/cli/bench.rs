@@ -1,4 +1,5 @@
-//! `avatarback bench`: speed and memory benchmarks that print their figures (never timed tests).
+//! `avatarback bench`: speed and memory benchmarks that print their figures (never timed tests); the FID Inception's is
+//! in `bench_inception`.
 
 use std::path::PathBuf;
 
@@ -14,6 +15,8 @@ pub enum BenchCommand {
     Render(RenderArgs),
     /// PanoHead generator: tiny forward and PTI step, released-configuration forward.
     Prior(crate::prior::bench::PriorBenchArgs),
+    /// FID Inception-v3: pool3 features at 299² (batch 1 and 8) on a weights file.
+    Inception(super::bench_inception::InceptionBenchArgs),
 }
 
 /// Arguments of `bench render`.
@@ -54,6 +57,7 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
     match cmd {
         BenchCommand::Render(args) => run_render(args),
         BenchCommand::Prior(args) => crate::prior::bench::run_prior_bench(args),
+        BenchCommand::Inception(args) => super::bench_inception::run(args),
     }
 }
 

@@ -3,6 +3,7 @@
 use clap::{Parser, Subcommand};
 
 pub mod bench;
+pub mod bench_inception;
 pub mod capture;
 pub mod eval_prior;
 pub mod eval_refiner;
@@ -43,7 +44,7 @@ pub enum Command {
     TrainRefiner(train_refiner::Args),
     /// Score a refiner on held-out population seeds against its input and plain bicubic.
     EvalRefiner(eval_refiner::Args),
-    /// Benchmarks: renderer and generator speed and memory.
+    /// Benchmarks: renderer, generator and FID Inception speed and memory.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
 }
