@@ -1,5 +1,5 @@
-//! `avatarback bench`: speed and memory benchmarks that print their figures (never timed tests); `bench lpips` lives
-//! in [`super::bench_lpips`].
+//! `avatarback bench`: speed and memory benchmarks that print their figures (never timed tests); `bench lpips`
+//! lives in [`super::bench_lpips`], `bench inception` in [`super::bench_inception`].
 
 use std::path::PathBuf;
 
@@ -17,6 +17,8 @@ pub enum BenchCommand {
     Prior(crate::prior::bench::PriorBenchArgs),
     /// LPIPS: forward and forward+backward at 256² and 512² with a given weights file.
     Lpips(super::bench_lpips::LpipsBenchArgs),
+    /// FID Inception-v3: pool3 features at 299² (batch 1 and 8) on a weights file.
+    Inception(super::bench_inception::InceptionBenchArgs),
 }
 
 /// Arguments of `bench render`.
@@ -58,6 +60,7 @@ pub fn run(cmd: BenchCommand) -> Result<()> {
         BenchCommand::Render(args) => run_render(args),
         BenchCommand::Prior(args) => crate::prior::bench::run_prior_bench(args),
         BenchCommand::Lpips(args) => super::bench_lpips::run(args),
+        BenchCommand::Inception(args) => super::bench_inception::run(args),
     }
 }
 

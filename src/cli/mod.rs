@@ -4,6 +4,7 @@ use clap::{Parser, Subcommand};
 
 pub mod animate;
 pub mod bench;
+pub mod bench_inception;
 pub mod bench_lpips;
 pub mod capture;
 pub mod eval_prior;
@@ -51,7 +52,7 @@ pub enum Command {
     Animate(animate::Args),
     /// Export a run's avatar: GaussianAvatars folder, posed 3DGS PLY, or posed mesh OBJ.
     Export(export::Args),
-    /// Benchmarks: renderer, generator and LPIPS speed and memory.
+    /// Benchmarks: renderer, generator, LPIPS and FID Inception speed and memory.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
     /// VLM judge of back-head renders: send judge packets to an OpenAI-compatible server, or score saved answers.

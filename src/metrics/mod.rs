@@ -1,5 +1,7 @@
-//! Image metrics: PSNR and SSIM as GaussianAvatars and 3DGS compute them, the differentiable D-SSIM training loss, and
-//! LPIPS v0.1 ([`lpips`], AlexNet or VGG16 with user-supplied weights, differentiable too).
+//! Image metrics: PSNR and SSIM as GaussianAvatars and 3DGS compute them, the differentiable D-SSIM training loss,
+//! LPIPS v0.1 ([`lpips`], AlexNet or VGG16 with user-supplied weights, differentiable too), the distribution-level
+//! FID and KID ([`fid`]: pytorch-fid's Inception-v3 pool3 features, Fréchet and kernel distances) and the VLM
+//! judge's packets and scores ([`judge`]).
 //!
 //! The host functions (\[`psnr`\], \[`ssim`\]) score finished renders against ground truth for `metrics.json` and follow
 //! docs/evaluation.md exactly (images clamped to [0, 1], PSNR as the mean of per-channel PSNRs or over the whole
@@ -7,6 +9,7 @@
 //! ([`loss::ssim_tensor`], [`loss::dssim_loss`], [`loss::l1_loss`]) compute the same SSIM in burn tensor ops so the
 //! training loss is differentiable on every backend.
 
+pub mod fid;
 pub mod judge;
 pub mod loss;
 pub mod lpips;
