@@ -3,7 +3,7 @@
 //! Everything that comes from outside the program (a PLY, a camera JSON, a dataset folder, a checkpoint, a weights
 //! file) is validated at the edge and reported as an [`InputError`] naming the file and the problem. The binary maps
 //! an `InputError` (or an I/O error on a file, such as an unwritable output or a full disk) anywhere in an error
-//! chain to exit code 2; other failures exit with 1. Neither prints a panic trace.
+//! chain to exit code 2, a preempted run to 75 ([`crate::preempt`]); other failures exit with 1. Neither prints a panic trace.
 
 use std::path::{Path, PathBuf};
 
@@ -29,9 +29,12 @@ pub fn input_error(path: impl AsRef<Path>, msg: impl Into<String>) -> anyhow::Er
     InputError::new(path, msg).into()
 }
 
-/// Exit code for an error chain: 2 when any cause is an [`InputError`] or an I/O error (a file that cannot be read
+/// Exit code for an error chain: [`crate::preempt::EXIT_CODE`] for a run stopped on SIGUSR1, 2 when any cause is an [`InputError`] or an I/O error (a file that cannot be read
 /// or written: missing, unwritable, a full disk), 1 otherwise.
 pub fn exit_code(err: &anyhow::Error) -> i32 {
+    if err.chain().any(|e| e.downcast_ref::<crate::preempt::Preempted>().is_some()) {
+        return crate::preempt::EXIT_CODE;
+    }
     let user_side = |e: &(dyn std::error::Error + 'static)| {
         e.downcast_ref::<InputError>().is_some() || e.downcast_ref::<std::io::Error>().is_some()
     };

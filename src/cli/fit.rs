@@ -2,7 +2,8 @@
 //!
 //! With no arguments it runs the embedded demo: makes the procedural subject, trains on its frontal views and
 //! writes `runs/<name>/` (config, checkpoints, PLY, avatar, metrics, turntable, training curve). `--resume
-//! runs/<name>` continues a run from its newest intact checkpoint with the run's own config and data.
+//! runs/<name>` continues a run from its newest intact checkpoint with the run's own config and data. SIGUSR1 (a
+//! cluster engine's warning before a time limit) writes a checkpoint at the next iteration and exits with 75.
 
 use std::path::PathBuf;
 
@@ -39,8 +40,10 @@ pub struct Args {
     pub quiet: bool,
 }
 
-/// Runs `fit` and prints the summary line.
+/// Runs `fit` and prints the summary line. SIGUSR1 stops it at the next iteration boundary with a checkpoint
+/// ([`crate::preempt`]): the error is then [`crate::preempt::Preempted`] (exit code 75).
 pub fn run(args: Args) -> anyhow::Result<()> {
+    crate::preempt::install();
     let config = match &args.config {
         None => FitConfig::demo(),
         Some(path) => {
@@ -74,6 +77,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let summary = fit(&opts)?;
     for w in &summary.warnings {
         eprintln!("warning: {w}");
+    }
+    if !summary.completed && crate::preempt::requested() {
+        return Err(crate::preempt::Preempted { run_dir: summary.run_dir }.into());
     }
     println!("{}", summary.line());
     Ok(())

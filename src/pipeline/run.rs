@@ -4,8 +4,9 @@
 //! Run folder `<out>/<name>/`: `config.toml` (what ran), `run.json` (where the data came from, for `--resume`),
 //! `data/` (the procedural capture, when made), `<stage>/` (checkpoints, curve, `done.json` per stage), and the
 //! final avatar: `point_cloud.ply`, `avatar.safetensors`, `metrics.json`, `turntable/az_XXX.png`, `turntable.png`
-//! (contact sheet) and `training_curve.png`. Every file is written atomically, so a run killed at any moment can be
-//! resumed with `--resume <out>/<name>`.
+//! (contact sheet) and `training_curve.png`, then `finished.json` last. Every file is written atomically, so a run
+//! killed at any moment can be resumed with `--resume <out>/<name>`; a preemption request ([`crate::preempt`]) stops
+//! the run at the next iteration boundary or between stages, with a checkpoint to resume from.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -68,8 +69,8 @@ pub fn recorded_backend(run_dir: &Path) -> Option<Backend> {
 /// The inputs a run folder recorded: its dataset folder and the head model file (`None`: the procedural head).
 pub fn recorded_inputs(run_dir: &Path) -> anyhow::Result<(PathBuf, Option<PathBuf>)> {
     let path = run_dir.join("run.json");
-    let text =
-        std::fs::read_to_string(&path).map_err(|e| input_error(&path, format!("not a run folder (cannot read: {e})")))?;
+    let text = std::fs::read_to_string(&path)
+        .map_err(|e| input_error(&path, format!("not a run folder (cannot read: {e})")))?;
     let record: RunRecord = serde_json::from_str(&text).map_err(|e| input_error(&path, e.to_string()))?;
     Ok((record.data.unwrap_or_else(|| run_dir.join("data")), record.head_model))
 }
@@ -136,19 +137,16 @@ pub fn fit(opts: &FitOptions) -> anyhow::Result<FitSummary> {
         stop_at: opts.stop_at,
         warnings: Vec::new(),
     };
-    for name in &planned_stages(&config) {
+    let planned = planned_stages(&config);
+    for name in &planned {
+        if crate::preempt::requested() {
+            return Ok(interrupted(&run_dir, start, &mut ctx));
+        }
         let mut stage = build_stage(name).map_err(|e| input_error(run_dir.join("config.toml"), e.to_string()))?;
         let outcome = stage.run(&mut ctx)?;
         crate::failpoint::reached_with(|| format!("stage-done:{name}"));
         if outcome == StageOutcome::Interrupted {
-            let warnings = std::mem::take(&mut ctx.warnings);
-            return Ok(FitSummary {
-                run_dir: run_dir.clone(),
-                metrics: None,
-                completed: false,
-                seconds: start.elapsed().as_secs_f64(),
-                warnings,
-            });
+            return Ok(interrupted(&run_dir, start, &mut ctx));
         }
     }
     let avatar = ctx.resources.avatar.take().context("the stages produced no avatar")?;
@@ -167,6 +165,7 @@ pub fn fit(opts: &FitOptions) -> anyhow::Result<FitSummary> {
             )?;
         }
     }
+    write_json(&run_dir.join(FINISHED_FILE), &serde_json::json!({ "stages": planned }))?;
     Ok(FitSummary {
         run_dir,
         metrics: Some(metrics),
@@ -174,6 +173,25 @@ pub fn fit(opts: &FitOptions) -> anyhow::Result<FitSummary> {
         seconds: start.elapsed().as_secs_f64(),
         warnings,
     })
+}
+
+/// The summary of a run that stopped before its last stage completed.
+fn interrupted(run_dir: &Path, start: Instant, ctx: &mut StageContext) -> FitSummary {
+    FitSummary {
+        run_dir: run_dir.to_path_buf(),
+        metrics: None,
+        completed: false,
+        seconds: start.elapsed().as_secs_f64(),
+        warnings: std::mem::take(&mut ctx.warnings),
+    }
+}
+
+/// The file a run writes last, once every stage and every output is complete (it lists the stages that ran).
+pub const FINISHED_FILE: &str = "finished.json";
+
+/// Whether the run in `run_dir` finished: every stage and every output written ([`FINISHED_FILE`] exists).
+pub fn is_finished(run_dir: &Path) -> bool {
+    run_dir.join(FINISHED_FILE).is_file()
 }
 
 /// With stages after `reconstruct`: the baseline's own outputs under `baseline/` and `comparison.png`.

@@ -1,6 +1,7 @@
 //! The loop every training stage shares: restore the newest intact checkpoint (reporting the ones skipped), train
 //! to the end with periodic validation points and checkpoints and a progress bar, and mark the stage done with a
-//! summary that records where this session started. A stage that is already done only reloads its final state.
+//! summary that records where this session started. A preemption request ([`crate::preempt`]) writes a checkpoint
+//! at the iteration it is seen and interrupts the stage. A stage that is already done only reloads its final state.
 //!
 //! Stages differ in how they build their [`Trainer`] (views, terms, recipe); the resume and bookkeeping logic is
 //! here once, so every stage resumes exactly the same way.
@@ -79,9 +80,12 @@ pub fn run_training_stage(
             bar.set_message(format!("loss {shown:.4}  psnr {psnr:5.2} dB  {} gaussians", trainer.avatar.len()));
         }
         bar.set_position(it);
-        if it.is_multiple_of(spec.checkpoint.interval) || trainer.finished() {
+        // A preemption warning (SIGUSR1) checkpoints this iteration whatever the cadence, then stops.
+        let preempted = crate::preempt::requested();
+        if it.is_multiple_of(spec.checkpoint.interval) || trainer.finished() || preempted {
             write_checkpoint(&ckpt_dir, &trainer.to_checkpoint(), spec.checkpoint.keep)?;
-            if ctx.stop_at.is_some_and(|s| it >= s) && !trainer.finished() {
+            let stop = preempted || ctx.stop_at.is_some_and(|s| it >= s);
+            if stop && !trainer.finished() {
                 bar.abandon();
                 return Ok(Trained { outcome: StageOutcome::Interrupted, trainer, resumed_from });
             }
