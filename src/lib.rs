@@ -11,12 +11,14 @@
 //! [`ssg`] turns it into the subject's generator (inversion and the GCFSR refiner), [`asa`] aligns the avatar with it,
 //! [`data`] reads and writes datasets, [`metrics`] scores images, [`cli`] is the command line; [`files`] writes
 //! outputs atomically, [`progress`] draws progress bars, [`run_folder`] keeps a training command's run folder, [`error`] classifies errors for exit codes and
-//! [`failpoint`] lets tests crash the process.
+//! [`failpoint`] lets tests crash the process. [`batch`] runs many subjects' fits on Slurm or a local process pool, and
+//! [`preempt`] turns a cluster's SIGUSR1 into a checkpoint.
 //! [`wgsl`] launches the hand-written WGSL passes of the renderer and the generator, and [`bench_util`] holds what
 //! the two benchmarks share.
 
 pub mod asa;
 pub mod avatar;
+pub mod batch;
 pub mod bench_util;
 pub mod cli;
 pub mod data;
@@ -27,6 +29,7 @@ pub mod files;
 pub mod head;
 pub mod metrics;
 pub mod pipeline;
+pub mod preempt;
 pub mod prior;
 pub mod progress;
 pub mod run_folder;

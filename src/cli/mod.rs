@@ -2,6 +2,7 @@
 
 use clap::{Parser, Subcommand};
 
+pub mod batch;
 pub mod bench;
 pub mod capture;
 pub mod eval_prior;
@@ -43,6 +44,9 @@ pub enum Command {
     TrainRefiner(train_refiner::Args),
     /// Score a refiner on held-out population seeds against its input and plain bicubic.
     EvalRefiner(eval_refiner::Args),
+    /// Many subjects: submit a manifest to Slurm or a local process pool, follow it, tabulate the results.
+    #[command(subcommand)]
+    Batch(batch::BatchCommand),
     /// Benchmarks: renderer and generator speed and memory.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -60,6 +64,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::TrainPrior(args) => train_prior::run(args),
         Command::TrainRefiner(args) => train_refiner::run(args),
         Command::EvalRefiner(args) => eval_refiner::run(args),
+        Command::Batch(cmd) => batch::run(cmd),
         Command::Bench(cmd) => bench::run(cmd),
     }
 }
