@@ -2,6 +2,7 @@
 
 #![allow(dead_code)] // each test binary uses its own subset
 
+pub mod slurm;
 pub mod tiny_run;
 
 use std::path::{Path, PathBuf};
