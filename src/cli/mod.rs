@@ -3,6 +3,7 @@
 use clap::{Parser, Subcommand};
 
 pub mod animate;
+pub mod batch;
 pub mod bench;
 pub mod bench_inception;
 pub mod bench_lpips;
@@ -52,6 +53,9 @@ pub enum Command {
     Animate(animate::Args),
     /// Export a run's avatar: GaussianAvatars folder, posed 3DGS PLY, or posed mesh OBJ.
     Export(export::Args),
+    /// Many subjects: submit a manifest to Slurm or a local process pool, follow it, tabulate the results.
+    #[command(subcommand)]
+    Batch(batch::BatchCommand),
     /// Benchmarks: renderer, generator, LPIPS and FID Inception speed and memory.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -74,6 +78,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::EvalRefiner(args) => eval_refiner::run(args),
         Command::Animate(args) => animate::run(args),
         Command::Export(args) => export::run(args),
+        Command::Batch(cmd) => batch::run(cmd),
         Command::Bench(cmd) => bench::run(cmd),
         Command::Judge(cmd) => judge::run(cmd),
     }
