@@ -9,7 +9,7 @@
 //! Modules follow the architecture: [`splat`] renders Gaussians, [`head`] is the parametric head model, [`avatar`]
 //! binds and trains Gaussians on it, [`pipeline`] runs the stages of a fit, [`prior`] is the tri-plane generator,
 //! [`ssg`] turns it into the subject's generator (inversion and the GCFSR refiner), [`asa`] aligns the avatar with it,
-//! [`data`] reads and writes datasets, [`metrics`] scores images, [`animate`] drives a trained avatar with
+//! [`data`] reads and writes datasets, [`metrics`] scores images, [`eval`] scores a run and writes its report, [`animate`] drives a trained avatar with
 //! motion from elsewhere and [`export`] hands it to other tools, [`cli`] is the command line; [`files`] writes
 //! outputs atomically, [`progress`] draws progress bars, [`run_folder`] keeps a training command's run folder, [`error`] classifies errors for exit codes and
 //! [`failpoint`] lets tests crash the process. [`batch`] runs many subjects' fits on Slurm or a local process pool, and
@@ -26,6 +26,7 @@ pub mod cli;
 pub mod data;
 pub mod device;
 pub mod error;
+pub mod eval;
 pub mod export;
 pub mod failpoint;
 pub mod files;

@@ -100,7 +100,11 @@ fn binding_of(tensors: &BTreeMap<String, HostTensor>, faces: usize) -> Result<Ve
     Ok(data.iter().map(|&b| b as u32).collect())
 }
 
-fn float<const D: usize>(tensors: &BTreeMap<String, HostTensor>, name: &str, device: &Device) -> Result<Tensor<D>, String> {
+fn float<const D: usize>(
+    tensors: &BTreeMap<String, HostTensor>,
+    name: &str,
+    device: &Device,
+) -> Result<Tensor<D>, String> {
     let t = tensors.get(name).ok_or_else(|| format!("missing tensor `{name}`"))?;
     t.to_float::<D>(device).ok_or_else(|| format!("`{name}` is not an f32 tensor of rank {D}"))
 }

@@ -29,7 +29,7 @@ pub struct Args {
     /// Frames per second of the GIF and MP4.
     #[arg(long, default_value_t = 25)]
     pub fps: u32,
-    /// Output folder (default: <run>/animation); replaced if it holds an earlier animation.
+    /// Output folder (default: `<run>/animation`); replaced if it holds an earlier animation.
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Render the baseline and the AvatarBack avatar side by side (needs a finished AvatarBack run).

@@ -8,6 +8,7 @@ pub mod bench;
 pub mod bench_inception;
 pub mod bench_lpips;
 pub mod capture;
+pub mod eval;
 pub mod eval_prior;
 pub mod eval_refiner;
 pub mod export;
@@ -39,6 +40,8 @@ pub enum Command {
     Capture(capture::Args),
     /// Render a 3DGS PLY from one camera to PNG (and raw safetensors).
     Render(render::Args),
+    /// Score a run (baseline and AvatarBack) or a PLY as the papers do: metrics.json, report.md, report.html.
+    Eval(eval::Args),
     /// Measure a prior on held-out population seeds: back views after inverting the frontal rig, against w_avg.
     EvalPrior(eval_prior::Args),
     /// Invert a generator on a set of views (multi-view PTI): latent, tuned generator, novel views.
@@ -72,6 +75,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Capture(args) => capture::run(args),
         Command::Render(args) => render::run(args),
         Command::Invert(args) => invert::run(args),
+        Command::Eval(args) => eval::run(args),
         Command::EvalPrior(args) => eval_prior::run(args),
         Command::TrainPrior(args) => train_prior::run(args),
         Command::TrainRefiner(args) => train_refiner::run(args),

@@ -2,8 +2,8 @@
 
 #![allow(dead_code)] // each test binary uses its own subset
 
-pub mod small_fit;
 pub mod slurm;
+pub mod small_fit;
 pub mod tiny_run;
 
 use std::path::{Path, PathBuf};

@@ -1,6 +1,6 @@
 //! FID and KID as pytorch-fid, torch-fidelity and clean-fid compute them: the 2048-d pool3 features of the FID
 //! Inception-v3 ([`inception`]), the Fréchet distance of their Gaussian statistics ([`stats`]) and the kernel
-//! distance over random subsets ([`kid`]).
+//! distance over random subsets ([`kid()`]).
 //!
 //! The pipeline: images in [0, 1] → [`preprocess()`] (pytorch-fid's bilinear resize to 299², `align_corners=False`,
 //! no antialiasing, then 2x − 1) → [`InceptionV3::pool3`] or [`InceptionV3::features_rgb`] → a [`FeatureSet`] per
