@@ -6,12 +6,13 @@ use std::path::PathBuf;
 use anyhow::Result;
 
 use crate::device::{self, Backend};
+use crate::splat::surfel::{bench as surfel_bench, SurfelCloud};
 use crate::splat::{bench, ply};
 
 /// The benchmarks.
 #[derive(Debug, clap::Subcommand)]
 pub enum BenchCommand {
-    /// Splat renderer: forward and forward+backward at 802×550 on head-like scenes.
+    /// Splat renderers (3D Gaussians, 2D surfels): forward and forward+backward at 802×550 on head-like scenes.
     Render(RenderArgs),
     /// PanoHead generator: tiny forward and PTI step, released-configuration forward.
     Prior(crate::prior::bench::PriorBenchArgs),
@@ -31,12 +32,26 @@ pub struct RenderArgs {
     /// Backends to run.
     #[arg(long, value_enum, value_delimiter = ',', default_value = "cpu")]
     pub device: Vec<Backend>,
+    /// Renderers to time on the same scenes: `3d` (Gaussians), `surfel` (2D Gaussian surfels: each Gaussian's first
+    /// two scales span its disk), or both, e.g. `3d,surfel`.
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "3d")]
+    pub kind: Vec<RenderKind>,
     /// Timed runs per case (median reported), after one warm-up.
     #[arg(long, default_value_t = 5)]
     pub runs: usize,
     /// Also write the results as JSON here.
     #[arg(long)]
     pub json: Option<PathBuf>,
+}
+
+/// A renderer `bench render` can time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum RenderKind {
+    /// The 3D Gaussian splat renderer.
+    #[value(name = "3d")]
+    Gaussians3d,
+    /// The 2D Gaussian surfel renderer.
+    Surfel,
 }
 
 fn parse_size(s: &str) -> Result<usize> {
@@ -74,25 +89,35 @@ fn run_render(args: RenderArgs) -> Result<()> {
         }
     }
     println!(
-        "{:<24} {:>8} {:>10} {:>12} {:>14} {:>10} {:>14}",
-        "scene", "device", "N", "fwd ms", "fwd+bwd ms", "peak MB", "Geval/s"
+        "{:<24} {:>7} {:>8} {:>10} {:>12} {:>14} {:>10} {:>14}",
+        "scene", "kind", "device", "N", "fwd ms", "fwd+bwd ms", "peak MB", "Geval/s"
     );
     let mut results = Vec::new();
     for backend in &args.device {
         let dev = device::open(*backend)?;
         for (name, cloud) in &scenes {
-            let r = bench::run_case(cloud, &dev, &backend.to_string(), args.runs.max(1));
-            println!(
-                "{:<24} {:>8} {:>10} {:>12.1} {:>14.1} {:>10.0} {:>14.3}",
-                name,
-                r.device,
-                r.gaussians,
-                r.forward_ms,
-                r.forward_backward_ms,
-                r.peak_rss_mb,
-                r.evaluations_per_s / 1e9
-            );
-            results.push(r);
+            for kind in &args.kind {
+                let runs = args.runs.max(1);
+                let r = match kind {
+                    RenderKind::Gaussians3d => bench::run_case(cloud, &dev, &backend.to_string(), runs),
+                    RenderKind::Surfel => {
+                        let surfels = SurfelCloud::from_gaussian_cloud(cloud);
+                        surfel_bench::run_case(&surfels, &dev, &backend.to_string(), runs)
+                    }
+                };
+                println!(
+                    "{:<24} {:>7} {:>8} {:>10} {:>12.1} {:>14.1} {:>10.0} {:>14.3}",
+                    name,
+                    r.kind,
+                    r.device,
+                    r.gaussians,
+                    r.forward_ms,
+                    r.forward_backward_ms,
+                    r.peak_rss_mb,
+                    r.evaluations_per_s / 1e9
+                );
+                results.push(r);
+            }
         }
     }
     if let Some(path) = &args.json {

@@ -78,6 +78,8 @@ pub fn evaluations(cloud: &GaussianCloud, camera: &Camera, options: &RenderOptio
 /// Timings of one case, in milliseconds (median of the runs).
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct BenchResult {
+    /// The primitive rendered: `3d` (Gaussians) or `surfel` (2D Gaussian surfels).
+    pub kind: String,
     /// Number of Gaussians in the scene.
     pub gaussians: usize,
     /// Name of the device the case ran on.
@@ -94,18 +96,35 @@ pub struct BenchResult {
     pub evaluations_per_s: f64,
 }
 
+/// The median time in milliseconds of `runs` calls of `f`, after one warm-up call.
+pub fn time_median(runs: usize, f: &dyn Fn()) -> f64 {
+    f();
+    median(
+        (0..runs)
+            .map(|_| {
+                let t = Instant::now();
+                f();
+                t.elapsed().as_secs_f64() * 1e3
+            })
+            .collect(),
+    )
+}
+
+/// Deterministic loss weights for the benchmark's backward: one uniform value per pixel and colour channel.
+pub fn bench_weights(camera: &Camera, device: &Device) -> Tensor<3> {
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let n = (camera.width * camera.height * 3) as usize;
+    let r: Vec<f32> = (0..n).map(|_| rng.random::<f32>()).collect();
+    Tensor::<3>::from_data(TensorData::new(r, [camera.height as usize, camera.width as usize, 3]), device)
+}
+
 /// Runs one case: `runs` timed forwards and forward+backwards after one warm-up of each.
 pub fn run_case(cloud: &GaussianCloud, device: &Device, device_name: &str, runs: usize) -> BenchResult {
     let camera = bench_camera();
     let options = RenderOptions::default();
     let evals = evaluations(cloud, &camera, &options);
     let ad = device.clone().autodiff();
-    let weights = {
-        let mut rng = ChaCha8Rng::seed_from_u64(7);
-        let n = (camera.width * camera.height * 3) as usize;
-        let r: Vec<f32> = (0..n).map(|_| rng.random::<f32>()).collect();
-        Tensor::<3>::from_data(TensorData::new(r, [camera.height as usize, camera.width as usize, 3]), &ad)
-    };
+    let weights = bench_weights(&camera, &ad);
     reset_peak_rss();
     let forward = || {
         let g = cloud.to_gaussians(&ad);
@@ -127,21 +146,10 @@ pub fn run_case(cloud: &GaussianCloud, device: &Device, device_name: &str, runs:
         let dm = g.means.grad(&grads).expect("mean gradient");
         let _ = dm.slice(s![0..1, 0..1]).into_data();
     };
-    let time = |f: &dyn Fn()| {
-        f();
-        median(
-            (0..runs)
-                .map(|_| {
-                    let t = Instant::now();
-                    f();
-                    t.elapsed().as_secs_f64() * 1e3
-                })
-                .collect(),
-        )
-    };
-    let forward_ms = time(&forward);
-    let forward_backward_ms = time(&forward_backward);
+    let forward_ms = time_median(runs, &forward);
+    let forward_backward_ms = time_median(runs, &forward_backward);
     BenchResult {
+        kind: "3d".to_string(),
         gaussians: cloud.len(),
         device: device_name.to_string(),
         forward_ms,

@@ -15,16 +15,23 @@ pub mod image_io;
 pub mod math;
 pub mod op;
 pub mod ply;
+pub mod surfel;
 
 use burn::prelude::*;
 
 pub use camera::Camera;
 pub use op::{RenderOptions, RenderSetup};
+pub use surfel::{render_surfels, SurfelOptions, SurfelOutput, Surfels};
 
 /// Number of image channels the op produces: r, g, b, alpha, accumulated depth.
 pub const OUT_CHANNELS: usize = 5;
 /// Tile size in pixels (both axes).
 pub const TILE: u32 = 16;
+
+/// Tiles per row and per column of `camera`'s image.
+pub fn tile_grid(camera: &Camera) -> (u32, u32) {
+    (camera.width.div_ceil(TILE), camera.height.div_ceil(TILE))
+}
 
 /// A set of 3D Gaussians in the stored (pre-activation) parametrisation.
 #[derive(Debug, Clone)]

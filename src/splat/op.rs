@@ -119,7 +119,7 @@ impl RenderSetup {
 
     /// Tiles per row and per column.
     pub fn tile_grid(&self) -> (u32, u32) {
-        (self.camera.width.div_ceil(super::TILE), self.camera.height.div_ceil(super::TILE))
+        super::tile_grid(&self.camera)
     }
 }
 

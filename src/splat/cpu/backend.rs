@@ -14,23 +14,27 @@ use crate::splat::op::{RenderSetup, SplatGrads, SplatInputs, SplatState};
 use crate::splat::OUT_CHANNELS;
 
 /// A float tensor's values as f32.
-fn read_floats<B: Backend>(t: FloatTensor<B>) -> Vec<f32> {
+pub(crate) fn read_floats<B: Backend>(t: FloatTensor<B>) -> Vec<f32> {
     read_sync(B::float_into_data(t)).expect("read float tensor").try_into_vec_as::<f32>().expect("float data")
 }
 
 /// An int tensor's values as u32 (the index buffers are non-negative).
-fn read_ints<B: Backend>(t: IntTensor<B>) -> Vec<u32> {
+pub(crate) fn read_ints<B: Backend>(t: IntTensor<B>) -> Vec<u32> {
     let v = read_sync(B::int_into_data(t)).expect("read int tensor").try_into_vec_as::<i64>().expect("int data");
     v.into_iter().map(|x| x as u32).collect()
 }
 
 /// A float tensor of `shape` from host values.
-fn floats<B: Backend>(v: Vec<f32>, shape: Vec<usize>, device: &burn::backend::tensor::Device<B>) -> FloatTensor<B> {
+pub(crate) fn floats<B: Backend>(
+    v: Vec<f32>,
+    shape: Vec<usize>,
+    device: &burn::backend::tensor::Device<B>,
+) -> FloatTensor<B> {
     B::float_from_data(TensorData::new(v, shape), device)
 }
 
 /// A one-dimensional int tensor from host indices.
-fn ints<B: Backend>(v: Vec<u32>, device: &burn::backend::tensor::Device<B>) -> IntTensor<B> {
+pub(crate) fn ints<B: Backend>(v: Vec<u32>, device: &burn::backend::tensor::Device<B>) -> IntTensor<B> {
     let n = v.len();
     let v: Vec<i32> = v.into_iter().map(|x| x as i32).collect();
     B::int_from_data(TensorData::new(v, [n]), device)

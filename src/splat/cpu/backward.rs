@@ -10,15 +10,22 @@ use super::stage;
 use crate::splat::math::{self, ParamGrads, ProjectedGrad, RASTER_GRAD_STRIDE};
 use crate::splat::op::RenderSetup;
 
-/// Sums the per-tile gradients into one [`RASTER_GRAD_STRIDE`] gradient per splat, and the background gradient.
-fn reduce_per_splat(per_tile: &[(Vec<f32>, [f32; 3])], fwd: &HostForward, n: usize) -> (Vec<f32>, [f32; 3]) {
-    let mut raster = vec![0.0f32; n * RASTER_GRAD_STRIDE];
+/// Sums the per-tile gradients (`stride` lanes per intersection of the tile, in the tile's range order) into one
+/// gradient per splat, in intersection order, and the per-tile background gradients. Shared by every primitive.
+pub(crate) fn reduce_per_splat(
+    per_tile: &[(Vec<f32>, [f32; 3])],
+    tile_offsets: &[u32],
+    isect_ids: &[u32],
+    n: usize,
+    stride: usize,
+) -> (Vec<f32>, [f32; 3]) {
+    let mut raster = vec![0.0f32; n * stride];
     let mut background = [0.0f32; 3];
     for (t, (grads, d_bg)) in per_tile.iter().enumerate() {
-        let start = fwd.tile_offsets[t] as usize;
-        for (j, g) in grads.chunks_exact(RASTER_GRAD_STRIDE).enumerate() {
-            let id = fwd.isect_ids[start + j] as usize;
-            for (acc, v) in raster[id * RASTER_GRAD_STRIDE..(id + 1) * RASTER_GRAD_STRIDE].iter_mut().zip(g) {
+        let start = tile_offsets[t] as usize;
+        for (j, g) in grads.chunks_exact(stride).enumerate() {
+            let id = isect_ids[start + j] as usize;
+            for (acc, v) in raster[id * stride..(id + 1) * stride].iter_mut().zip(g) {
                 *acc += v;
             }
         }
@@ -85,7 +92,7 @@ pub fn backward_host(splats: &HostSplats, fwd: &HostForward, grad_image: &[f32],
         (0..n_tiles).into_par_iter().map(|t| backward_tile(t, fwd, grad_image, splats.background, setup)).collect();
 
     stage("rasterize backward", &mut clock);
-    let (raster, background) = reduce_per_splat(&per_tile, fwd, n);
+    let (raster, background) = reduce_per_splat(&per_tile, &fwd.tile_offsets, &fwd.isect_ids, n, RASTER_GRAD_STRIDE);
 
     stage("reduce", &mut clock);
     let out = project_backward_all(splats, fwd, &raster, background, setup);

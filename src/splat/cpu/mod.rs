@@ -14,14 +14,14 @@
 //!
 //! [`math::project`]: super::math::project
 
-mod backend;
-mod backward;
+pub(crate) mod backend;
+pub(crate) mod backward;
 mod forward;
 mod host;
-mod intersections;
+pub(crate) mod intersections;
 mod rasterize;
 mod rasterize_backward;
-mod tile;
+pub(crate) mod tile;
 
 pub use backend::{backward, forward, read_inputs};
 pub use backward::backward_host;
@@ -31,7 +31,7 @@ pub use intersections::sort_intersections;
 pub use rasterize::rasterize_forward;
 
 /// Prints the time since `start` under `label` when `AVATARBACK_PROFILE` is set, and restarts the clock.
-fn stage(label: &str, start: &mut std::time::Instant) {
+pub(crate) fn stage(label: &str, start: &mut std::time::Instant) {
     if std::env::var_os("AVATARBACK_PROFILE").is_some() {
         eprintln!("splat cpu {label}: {:.1} ms", start.elapsed().as_secs_f64() * 1e3);
     }

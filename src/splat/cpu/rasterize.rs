@@ -54,7 +54,7 @@ pub fn rasterize_forward(
         .map(|t| {
             let (start, end) = (tile_offsets[t], tile_offsets[t + 1]);
             let local = gather_tile(projected, &isect_ids[start as usize..end as usize], setup.options.smooth_cutoff);
-            let (x0, y0, x1, y1) = tile_pixels(t, setup);
+            let (x0, y0, x1, y1) = tile_pixels(t, &setup.camera);
             let mut out = Vec::with_capacity(((x1 - x0) * (y1 - y0)) as usize);
             for y in y0..y1 {
                 for x in x0..x1 {

@@ -24,7 +24,7 @@ pub(super) fn backward_tile(
     let local = gather_tile(&fwd.projected, &fwd.isect_ids[start..end], opts.smooth_cutoff);
     let mut grads = vec![0.0f32; local.len() * RASTER_GRAD_STRIDE];
     let mut d_bg = [0.0f32; 3];
-    let (x0, y0, x1, y1) = tile_pixels(t, setup);
+    let (x0, y0, x1, y1) = tile_pixels(t, &setup.camera);
     for y in y0..y1 {
         for x in x0..x1 {
             let pix = y as usize * w + x as usize;

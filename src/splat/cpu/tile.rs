@@ -5,8 +5,7 @@ use glam::Vec2;
 
 use super::intersections::max_power;
 use crate::splat::math::{self, PROJ_STRIDE};
-use crate::splat::op::RenderSetup;
-use crate::splat::TILE;
+use crate::splat::{Camera, TILE};
 
 /// A splat as the rasteriser reads it, gathered per tile for locality.
 #[derive(Debug, Clone, Copy)]
@@ -35,11 +34,11 @@ pub(super) fn gather_tile(projected: &[f32], ids: &[u32], band: f32) -> Vec<Loca
         .collect()
 }
 
-/// Pixel rectangle of tile `t`: (x0, y0, x1, y1).
-pub(super) fn tile_pixels(t: usize, setup: &RenderSetup) -> (u32, u32, u32, u32) {
-    let (gw, _) = setup.tile_grid();
+/// Pixel rectangle of tile `t` of `camera`'s image: (x0, y0, x1, y1).
+pub(crate) fn tile_pixels(t: usize, camera: &Camera) -> (u32, u32, u32, u32) {
+    let (gw, _) = crate::splat::tile_grid(camera);
     let (tx, ty) = (t as u32 % gw, t as u32 / gw);
-    let (w, h) = (setup.camera.width, setup.camera.height);
+    let (w, h) = (camera.width, camera.height);
     (tx * TILE, ty * TILE, ((tx + 1) * TILE).min(w), ((ty + 1) * TILE).min(h))
 }
 

@@ -14,7 +14,9 @@ mod project_backward;
 mod raster;
 mod sh;
 
+pub(crate) use project::sigmoid;
 pub use project::{project, quat_to_rotmat, Projected, SplatParams, PROJ_STRIDE};
 pub use project_backward::{project_backward, quat_to_rotmat_vjp, ParamGrads, ProjectedGrad, RASTER_GRAD_STRIDE};
 pub use raster::{cutoff, gaussian_power, stops, ALPHA_THRESHOLD, T_STOP};
 pub use sh::{sh_basis, sh_basis_grad, SH_C0, SH_C1, SH_C2, SH_C3};
+pub(crate) use sh::{sh_color_backward, sh_color_raw};

@@ -97,7 +97,7 @@ pub fn quat_to_rotmat(q: [f32; 4]) -> Mat3 {
 }
 
 /// The logistic function, the opacity activation.
-pub(super) fn sigmoid(x: f32) -> f32 {
+pub(crate) fn sigmoid(x: f32) -> f32 {
     1.0 / (1.0 + (-x).exp())
 }
 

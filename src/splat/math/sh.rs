@@ -78,7 +78,7 @@ pub fn sh_basis_grad(d: Vec3, n: usize) -> [Vec3; 16] {
 }
 
 /// Colour before the clamp: Σ_k Y_k(d) f_k + 0.5.
-pub(super) fn sh_color_raw(sh: &[f32], basis: &[f32; 16], n: usize) -> Vec3 {
+pub(crate) fn sh_color_raw(sh: &[f32], basis: &[f32; 16], n: usize) -> Vec3 {
     let mut c = Vec3::splat(0.5);
     for (k, &y) in basis.iter().enumerate().take(n) {
         c += y * Vec3::new(sh[k * 3], sh[k * 3 + 1], sh[k * 3 + 2]);
@@ -88,7 +88,7 @@ pub(super) fn sh_color_raw(sh: &[f32], basis: &[f32; 16], n: usize) -> Vec3 {
 
 /// Backward of the SH colour: writes ∂L/∂f_k = Y_k(d)·∂L/∂c into `d_sh` for the `n` active bases and returns the
 /// gradient of the view direction, Σ_k ∇Y_k(d) (f_k · ∂L/∂c). `d_color` must already carry the clamp mask.
-pub(super) fn sh_color_backward(sh: &[f32], dir: Vec3, n: usize, d_color: Vec3, d_sh: &mut [f32]) -> Vec3 {
+pub(crate) fn sh_color_backward(sh: &[f32], dir: Vec3, n: usize, d_color: Vec3, d_sh: &mut [f32]) -> Vec3 {
     let basis = sh_basis(dir, n);
     let basis_grad = sh_basis_grad(dir, n);
     let mut d_dir = Vec3::ZERO;
