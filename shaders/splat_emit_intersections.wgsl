@@ -1,5 +1,8 @@
-// Pass 3: every splat writes one (tile, depth, splat) key per tile of its rectangle that it can reach above the
-// alpha cut-off (the test the projection pass counted with), rows outer and columns inner, at its prefix-sum offset. Slots from M to the power-of-two sort size P are filled with the largest key.
+// Pass 3, shared by the 3D and the surfel renderer: every splat writes one (tile, depth, splat) key per tile of its
+// rectangle that it can reach above the alpha cut-off, rows outer and columns inner, at its prefix-sum offset.
+// Slots from M to the power-of-two sort size P are filled with the largest key. The primitive's prelude
+// (splat_bin.wgsl or surfel_bin.wgsl) supplies `splat_depth_bits`, `splat_opacity` and `reaches_tile`, the test
+// its projection pass counted with.
 
 @group(0) @binding(0) var<storage, read_write> projected: array<f32>;
 @group(0) @binding(1) var<storage, read_write> rects: array<u32>;
@@ -19,15 +22,12 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     if (i < n) {
         var at = offsets[i];
         let end = offsets[i + 1u];
-        let base = i * PROJ_STRIDE;
-        let depth = bitcast<u32>(projected[base + 9u]);
-        let xy = vec2<f32>(projected[base], projected[base + 1u]);
-        let conic = vec3<f32>(projected[base + 2u], projected[base + 3u], projected[base + 4u]);
-        let limit = max_power(projected[base + 5u]);
+        let depth = splat_depth_bits(i);
+        let limit = max_power(splat_opacity(i));
         let gw = info.tiles_x;
         for (var ty = rects[4u * i + 2u]; ty < rects[4u * i + 3u]; ty++) {
             for (var tx = rects[4u * i + 0u]; tx < rects[4u * i + 1u]; tx++) {
-                if (at >= end || min_power_over_tile(xy, conic, tx, ty) > limit) { continue; }
+                if (at >= end || !reaches_tile(i, tx, ty, limit)) { continue; }
                 key_tile[at] = ty * gw + tx;
                 key_depth[at] = depth;
                 key_id[at] = i;

@@ -147,10 +147,20 @@ fn no_surfels_render_the_background() {
 /// finite.
 #[test]
 fn hidden_and_non_finite_surfels_change_nothing() {
+    hidden_and_non_finite_surfels_change_nothing_on(&Device::flex());
+}
+
+#[test]
+fn hidden_and_non_finite_surfels_change_nothing_on_wgpu() {
+    let Some(gpu) = wgpu() else { return };
+    hidden_and_non_finite_surfels_change_nothing_on(&gpu);
+}
+
+fn hidden_and_non_finite_surfels_change_nothing_on(device: &Device) {
     let cam = origin_camera(40, 30, 40.0);
     let opts = SurfelOptions::default();
     let base_cloud = two_surfels();
-    let (base, _) = render_on(&Device::flex(), &base_cloud, &cam, [0.5; 3], &opts);
+    let (base, _) = render_on(device, &base_cloud, &cam, [0.5; 3], &opts);
     let mut more = base_cloud.clone();
     let hidden: [Spec; 4] = [
         ([0.0, 0.0, -1.0], [1.0, 0.0, 0.0, 0.0], [-2.0, -2.0], 3.0),
@@ -166,7 +176,7 @@ fn hidden_and_non_finite_surfels_change_nothing() {
         more.opacities.push(o);
         more.sh.extend(sh_dc([1.0, 0.0, 0.0]));
     }
-    let (img, radii) = render_on(&Device::flex(), &more, &cam, [0.5; 3], &opts);
+    let (img, radii) = render_on(device, &more, &cam, [0.5; 3], &opts);
     assert_eq!(img, base, "hidden surfels changed the image");
     assert_eq!(&radii[2..], &[0.0; 4]);
 
@@ -180,7 +190,7 @@ fn hidden_and_non_finite_surfels_change_nothing() {
     };
     let mut with_jac = base_cloud.clone();
     jac(&mut with_jac);
-    let (base_j, _) = render_on(&Device::flex(), &with_jac, &cam, [0.5; 3], &opts);
+    let (base_j, _) = render_on(device, &with_jac, &cam, [0.5; 3], &opts);
     assert_eq!(base_j, base, "identity Jacobians must render exactly like none");
     for (field, v) in
         [("mean", f32::NAN), ("quat", f32::INFINITY), ("scale", f32::NAN), ("opacity", f32::NAN), ("jac", f32::NAN)]
@@ -199,10 +209,15 @@ fn hidden_and_non_finite_surfels_change_nothing() {
             "opacity" => bad.opacities[n] = v,
             _ => bad.jacobians.as_mut().unwrap()[9 * n + 4] = v,
         }
-        let (img, radii) = render_on(&Device::flex(), &bad, &cam, [0.5; 3], &opts);
+        let (img, radii) = render_on(device, &bad, &cam, [0.5; 3], &opts);
         assert_eq!(img, base, "a non-finite {field} changed the image");
         assert_eq!(radii[n], 0.0, "a non-finite {field} was not dropped");
-        let g = fd::HostRenderer { cam }.grads(&bad, [0.5; 3], &weights(40 * 30 * SURFEL_CHANNELS), &opts);
+        let g = fd::TensorRenderer { device: device.clone(), cam }.grads(
+            &bad,
+            [0.5; 3],
+            &weights(40 * 30 * SURFEL_CHANNELS),
+            &opts,
+        );
         for (name, v) in g {
             assert!(v.iter().all(|x| x.is_finite()), "{name} gradient not finite with a non-finite {field}");
         }

@@ -47,11 +47,18 @@ fn rotation(q: [f32; 4]) -> DMat3 {
 
 #[test]
 fn a_disk_facing_the_camera_renders_the_analytic_footprint() {
+    facing_disk_on(&Device::flex());
+    if let Some(gpu) = super::wgpu() {
+        facing_disk_on(&gpu);
+    }
+}
+
+fn facing_disk_on(device: &Device) {
     let cam = origin_camera(64, 48, 50.0);
     let spec: Spec = ([0.05, -0.03, 2.0], [1.0, 0.0, 0.0, 0.0], [0.2f32.ln(), 0.12f32.ln()], 2.0);
     let (color, bg) = ([0.8, 0.3, 0.1], [0.1f32, 0.2, 0.3]);
     let cloud = cloud_of(&[spec], &[color]);
-    let (img, radii) = render_on(&Device::flex(), &cloud, &cam, bg, &SurfelOptions::default());
+    let (img, radii) = render_on(device, &cloud, &cam, bg, &SurfelOptions::default());
     // 1σ extents 50·0.2/2 = 5 and 3 pixels: SurFhead's radius is 3·ceil(5).
     assert_eq!(radii, vec![15.0]);
     let o = sigmoid(spec.3);
@@ -131,12 +138,19 @@ fn a_tilted_disk_deformed_by_a_jacobian_renders_its_ray_plane_intersection() {
 
 #[test]
 fn an_edge_on_disk_renders_the_low_pass_footprint_with_finite_gradients() {
+    edge_on_disk_on(&Device::flex());
+    if let Some(gpu) = super::wgpu() {
+        edge_on_disk_on(&gpu);
+    }
+}
+
+fn edge_on_disk_on(device: &Device) {
     let cam = origin_camera(40, 30, 40.0);
     // The rotation (0.5, 0.5, 0.5, 0.5) maps the disk axes to y and z: the disk's plane x = 0 holds the camera
     // centre, so every ray meets it at the camera and only the low-pass fallback draws it.
     let spec: Spec = ([0.0, 0.0, 2.0], [0.5, 0.5, 0.5, 0.5], [0.3f32.ln(), 0.3f32.ln()], 1.0);
     let cloud = cloud_of(&[spec], &[[1.0, 1.0, 1.0]]);
-    let (img, radii) = render_on(&Device::flex(), &cloud, &cam, [0.0; 3], &SurfelOptions::default());
+    let (img, radii) = render_on(device, &cloud, &cam, [0.0; 3], &SurfelOptions::default());
     assert!(radii[0] > 0.0);
     let o = sigmoid(spec.3);
     let mut covered = 0;
@@ -227,6 +241,13 @@ fn two_layers_give_the_analytic_distortion_median_and_expected_depth() {
 /// world space), and the distortion is zero, since every hit lies on the same point of the ray.
 #[test]
 fn a_plane_of_surfels_renders_the_plane_depth_and_normal() {
+    plane_on(&Device::flex());
+    if let Some(gpu) = super::wgpu() {
+        plane_on(&gpu);
+    }
+}
+
+fn plane_on(device: &Device) {
     let cam = Camera::look_at(Vec3::new(0.4, -0.3, -2.2), Vec3::ZERO, Vec3::new(0.0, -1.0, 0.0), 64, 48, 110.0, 110.0);
     let normal = Vec3::new(0.3, -0.2, -1.0).normalize();
     let origin = Vec3::new(0.0, 0.0, 0.2);
@@ -241,11 +262,10 @@ fn a_plane_of_surfels_renders_the_plane_depth_and_normal() {
         }
     }
     let cloud = cloud_of(&specs, &[[0.7, 0.5, 0.3]]);
-    let device = Device::flex();
-    let s: Surfels = cloud.to_surfels(&device);
-    let out = render_surfels(&s, &cam, Tensor::zeros([3], &device), &SurfelOptions::default(), None);
+    let s: Surfels = cloud.to_surfels(device);
+    let out = render_surfels(&s, &cam, Tensor::zeros([3], device), &SurfelOptions::default(), None);
     let world_normals = floats(out.normals_world(&cam));
-    let (img, _) = render_on(&device, &cloud, &cam, [0.0; 3], &SurfelOptions::default());
+    let (img, _) = render_on(device, &cloud, &cam, [0.0; 3], &SurfelOptions::default());
 
     let w = cam.rotation().as_dmat3();
     let n_world = normal.as_dvec3();

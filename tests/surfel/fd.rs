@@ -231,15 +231,28 @@ pub fn finite_difference_check(backend: &dyn Gradients, label: &str, jacobians: 
         }
     }
     let analytic = backend.grads(&cloud, bg, &w, opts);
+    // abs_tol covers the f32 rounding of the image; rel_tol is the usual 1 %, of the total and (a tenth of it) of
+    // the per-pixel terms it sums, which cancel in some totals (the differences' truncation error is relative to
+    // the terms, not to their sum).
     let (abs_tol, rel_tol) = (2e-3f64, 1e-2f64);
     let mut worst = (f64::NEG_INFINITY, String::new());
     for (name, i, imgs) in &samples {
-        let l: Vec<f64> = imgs.iter().map(|img| img.iter().zip(&w).map(|(a, b)| *a as f64 * *b as f64).sum()).collect();
-        let num = (8.0 * (l[1] - l[2]) - (l[0] - l[3])) / (12.0 * eps as f64);
+        let terms: Vec<f64> = (0..n_pix)
+            .map(|p| {
+                let r = p * SURFEL_CHANNELS..(p + 1) * SURFEL_CHANNELS;
+                let l: Vec<f64> = imgs
+                    .iter()
+                    .map(|img| img[r.clone()].iter().zip(&w[r.clone()]).map(|(a, b)| *a as f64 * *b as f64).sum())
+                    .collect();
+                (8.0 * (l[1] - l[2]) - (l[0] - l[3])) / (12.0 * eps as f64)
+            })
+            .collect();
+        let num: f64 = terms.iter().sum();
+        let spread: f64 = terms.iter().map(|t| t.abs()).sum();
         let an = analytic.iter().find(|(n, _)| n == name).unwrap().1[*i] as f64;
-        let excess = (num - an).abs() - (abs_tol + rel_tol * num.abs().max(an.abs()));
+        let excess = (num - an).abs() - (abs_tol + rel_tol * num.abs().max(an.abs()) + 0.1 * rel_tol * spread);
         if excess > worst.0 {
-            worst = (excess, format!("{name}[{i}]: numeric {num:.6} analytic {an:.6}"));
+            worst = (excess, format!("{name}[{i}]: numeric {num:.6} analytic {an:.6} (terms Σ|·| {spread:.3})"));
         }
     }
     let seams = seam.iter().filter(|s| **s).count();
@@ -267,6 +280,13 @@ fn finite_differences_cpu_host_jacobians_gsplat_distortion() {
     let (_, cam) = fd_scene(true);
     let opts = SurfelOptions { distortion: DistortionForm::Gsplat, ..fd_options() };
     finite_difference_check(&HostRenderer { cam }, "cpu host, J, gsplat distortion", true, &opts);
+}
+
+#[test]
+fn finite_differences_cpu_host_gsplat_distortion() {
+    let (_, cam) = fd_scene(false);
+    let opts = SurfelOptions { distortion: DistortionForm::Gsplat, ..fd_options() };
+    finite_difference_check(&HostRenderer { cam }, "cpu host, gsplat distortion", false, &opts);
 }
 
 #[test]

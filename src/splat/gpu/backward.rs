@@ -22,10 +22,17 @@ fn tensor(like: &CubeTensor, handle: cubecl::server::Handle, shape: Vec<usize>) 
     tensor_like(like, handle, shape, F32)
 }
 
-/// ∂L/∂bg_c = Σ_pixels T_final · ∂L/∂rgb_c, with burn's tensor ops.
-fn background_grad(final_t: CubeTensor, grad_image: CubeTensor, h: usize, w: usize) -> FloatTensor<CubeBackend> {
+/// ∂L/∂bg_c = Σ_pixels T_final · ∂L/∂rgb_c, with burn's tensor ops; `channels` per pixel in `grad_image`, rgb
+/// first.
+pub(crate) fn background_grad(
+    final_t: CubeTensor,
+    grad_image: CubeTensor,
+    h: usize,
+    w: usize,
+    channels: usize,
+) -> FloatTensor<CubeBackend> {
     let t = CubeBackend::float_reshape(final_t, Shape::from(vec![h * w, 1]));
-    let g = CubeBackend::float_reshape(grad_image, Shape::from(vec![h * w, OUT_CHANNELS]));
+    let g = CubeBackend::float_reshape(grad_image, Shape::from(vec![h * w, channels]));
     let g_rgb = CubeBackend::float_slice(g, &[burn::tensor::Slice::from(0..h * w), burn::tensor::Slice::from(0..3)]);
     let weighted = CubeBackend::float_mul(g_rgb, t);
     let summed = CubeBackend::float_sum_dim(weighted, 0);
@@ -92,7 +99,7 @@ pub fn backward(
     );
 
     let like = &inputs.means;
-    let background = background_grad(state.final_t, grad_image, h, w);
+    let background = background_grad(state.final_t, grad_image, h, w, OUT_CHANNELS);
     SplatGrads {
         means: tensor(like, d_means, vec![n, 3]),
         quats: tensor(like, d_quats, vec![n, 4]),

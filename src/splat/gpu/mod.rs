@@ -10,12 +10,12 @@
 //! forward, each also runnable alone on host data; `uniforms` holds the parameter blocks and `prelude` the shared
 //! WGSL files.
 
-mod backward;
-mod forward;
+pub(crate) mod backward;
+pub(crate) mod forward;
 pub mod prefix_sum;
-mod prelude;
+pub(crate) mod prelude;
 pub mod sort;
-mod uniforms;
+pub(crate) mod uniforms;
 
 use burn::backend::tensor::FloatTensor;
 use burn::backend::wgpu::CubeBackend;

@@ -10,6 +10,8 @@ use crate::wgsl::WG;
 pub const PARAMS: &str = include_str!("../../../shaders/splat_params.wgsl");
 pub const COMMON: &str = include_str!("../../../shaders/splat_common.wgsl");
 pub const TRACE: &str = include_str!("../../../shaders/splat_trace.wgsl");
+/// The 3D splats' tile test and key fields for the shared emit pass.
+pub const BIN: &str = include_str!("../../../shaders/splat_bin.wgsl");
 
 /// The workgroup of the one-dimensional passes.
 pub fn one_d() -> CubeDim {

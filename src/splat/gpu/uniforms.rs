@@ -2,6 +2,7 @@
 //! with the per-pixel options ([`CamParams`]) and the sizes and switches of one render ([`SplatInfo`]).
 
 use crate::splat::op::{RadiusRule, RenderSetup, StopRule};
+use crate::splat::Camera;
 use crate::wgsl::wgsl_uniform;
 
 wgsl_uniform! {
@@ -69,11 +70,15 @@ wgsl_uniform! {
 impl CamParams {
     /// The parameters of `setup`'s camera and options.
     pub fn new(setup: &RenderSetup) -> Self {
-        let c = &setup.camera;
+        let o = &setup.options;
+        Self::of(&setup.camera, o.near, o.far, o.eps2d, o.max_alpha, o.smooth_cutoff)
+    }
+
+    /// The parameters of `camera` with the per-pixel options given one by one (the surfel renderer's way in).
+    pub fn of(c: &Camera, near: f32, far: f32, eps2d: f32, max_alpha: f32, smooth_cutoff: f32) -> Self {
         let r = c.rotation();
         let t = c.translation();
         let centre = c.center();
-        let o = &setup.options;
         let row = |i: usize| [r.col(0)[i], r.col(1)[i], r.col(2)[i]];
         let [[r00, r01, r02], [r10, r11, r12], [r20, r21, r22]] = [row(0), row(1), row(2)];
         Self {
@@ -96,11 +101,11 @@ impl CamParams {
             center_x: centre.x,
             center_y: centre.y,
             center_z: centre.z,
-            near: o.near,
-            far: o.far,
-            eps2d: o.eps2d,
-            max_alpha: o.max_alpha,
-            smooth_cutoff: o.smooth_cutoff,
+            near,
+            far,
+            eps2d,
+            max_alpha,
+            smooth_cutoff,
         }
     }
 }
