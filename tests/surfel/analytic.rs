@@ -23,7 +23,7 @@ fn ray_hit(cam: &Camera, pix: usize, mean: DVec3, l0: DVec3, l1: DVec3) -> Optio
     let dir = rot.transpose() * ray_cam;
     let centre = cam.center().as_dvec3();
     let sol = DMat3::from_cols(l0, l1, -dir).inverse() * (centre - mean);
-    (sol.z > 0.0).then(|| (sol.x, sol.y, sol.z * ray_cam.z))
+    (sol.z > 0.0).then_some((sol.x, sol.y, sol.z * ray_cam.z))
 }
 
 /// A disk's alpha at disk coordinates (u, v): min(0.99, o·exp(−(u² + v²)/2)), 0 below 1/255.

@@ -40,7 +40,7 @@ impl Gradients for HostRenderer {
 
 fn named(m: Vec<f32>, q: Vec<f32>, s: Vec<f32>, o: Vec<f32>, sh: Vec<f32>, j: Vec<f32>, bg: Vec<f32>) -> Named {
     let names = ["means", "quats", "log_scales", "opacities", "sh", "jacobians", "background"];
-    names.iter().map(|n| n.to_string()).zip([m, q, s, o, sh, j, bg]).collect()
+    names.iter().map(ToString::to_string).zip([m, q, s, o, sh, j, bg]).collect()
 }
 
 /// Through the public API and burn's autodiff on any device.
