@@ -2,7 +2,7 @@
 //! pixel centre intersected with each disk's plane.
 
 use avatarback::splat::surfel::{
-    render_surfels, DistortionForm, SurfelCloud, SurfelOptions, SurfelRadiusRule, Surfels, SURFEL_CHANNELS,
+    render_surfels, DistortionForm, SurfelOptions, SurfelRadiusRule, Surfels, SURFEL_CHANNELS,
 };
 use avatarback::splat::Camera;
 use burn::prelude::*;
@@ -313,5 +313,4 @@ fn a_stretching_jacobian_equals_the_stretched_scale() {
     let (worst, max_err) = super::compare(&a, &b, 1e-6, 1e-5);
     assert!(worst <= 0.0, "max abs error {max_err}");
     assert!(a.chunks(SURFEL_CHANNELS).filter(|p| p[3] > 0.1).count() > 100);
-    let _: &SurfelCloud = &wide;
 }

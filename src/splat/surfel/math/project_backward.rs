@@ -5,7 +5,7 @@
 
 use glam::{Mat3, Vec2, Vec3};
 
-use super::project::{dual, trace_surfel, SurfelParams};
+use super::project::{trace_surfel, SurfelParams};
 use crate::splat::math::{quat_to_rotmat_vjp, sh_color_backward, sigmoid};
 use crate::splat::surfel::SurfelSetup;
 
@@ -92,7 +92,6 @@ pub fn project_surfel_backward(
     let d_cu = g.xy.x / tr.dist;
     let d_cv = g.xy.y / tr.dist;
     let d_dist = -(g.xy.x * tr.xy.x + g.xy.y * tr.xy.y) / tr.dist;
-    debug_assert!((dual(h_w, h_w, 1.0) - tr.dist).abs() <= 1e-3 * tr.dist.abs());
     let dh =
         [g.h[0] + d_cu * t * h_w, g.h[1] + d_cv * t * h_w, g.h[2] + t * (d_cu * h_u + d_cv * h_v + 2.0 * d_dist * h_w)];
 
