@@ -375,6 +375,7 @@ fn fit_resume_after_kill_matches_uninterrupted_run() {
         out: out.path().to_path_buf(),
         resume: None,
         head_model: None,
+        init_from: None,
         device: device.clone(),
         backend: avatarback::device::Backend::Cpu,
         progress: false,

@@ -5,7 +5,7 @@
 
 mod common;
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use avatarback::avatar::FitConfig;
 use avatarback::pipeline::artifacts::{Alignment, PseudoViews};
@@ -226,4 +226,60 @@ fn fitted_views_land_on_the_head(run: &Path, data: &Path) {
     assert!(union > 50.0, "no head in either view");
     assert!(inter / union > 0.7, "head silhouettes overlap by {:.2} (IoU)", inter / union);
     eprintln!("fitted view vs reframed photograph: silhouette IoU {:.3} over {union} pixels", inter / union);
+}
+
+/// `fit --init-from` a GaussianAvatars export of a run's baseline: `reconstruct` does not run, the baseline outputs
+/// score as the original baseline did, the AvatarBack stages complete on it, and a run SIGKILLed after `ssg`
+/// re-imports the same avatar on resume and ends byte-identical to the uninterrupted one.
+#[test]
+fn fit_init_from_a_gaussian_avatars_export_runs_the_avatarback_stages_on_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = capture(dir.path());
+    let orig = fit(dir.path(), &data, "orig", None);
+    assert!(orig.status.success(), "{}", String::from_utf8_lossy(&orig.stderr));
+    let run = dir.path().join("orig/ab");
+    let ga = dir.path().join("ga");
+    let export = std::process::Command::new(BIN)
+        .args(["export", "--format", "gaussian-avatars", "--variant", "baseline", "--run"])
+        .arg(&run)
+        .arg("--out")
+        .arg(&ga)
+        .output()
+        .unwrap();
+    assert!(export.status.success(), "{}", String::from_utf8_lossy(&export.stderr));
+    let cfg_path = dir.path().join("from_ga.toml");
+    std::fs::write(&cfg_path, config().to_toml()).unwrap();
+    let from_ga = |out: &str, kill_at: Option<&str>| {
+        let mut c = std::process::Command::new(BIN);
+        c.args(["fit", "--quiet", "--config"]).arg(&cfg_path).arg("--data").arg(&data);
+        c.arg("--init-from").arg(&ga).arg("--out").arg(dir.path().join(out));
+        c.env_remove(avatarback::failpoint::KILL_AT_VAR);
+        if let Some(point) = kill_at {
+            c.env(avatarback::failpoint::KILL_AT_VAR, point);
+        }
+        c.output().unwrap()
+    };
+    let straight = from_ga("from_ga", None);
+    assert!(straight.status.success(), "{}", String::from_utf8_lossy(&straight.stderr));
+    let new = dir.path().join("from_ga/ab");
+    assert!(!new.join("reconstruct").exists(), "reconstruct ran although the avatar was given");
+    for f in ["ssg/w.safetensors", "synthesize/views.json", "refine/alignment.json", "metrics.json", "comparison.png"] {
+        assert!(new.join(f).is_file(), "missing {f}");
+    }
+    let json = |p: PathBuf| -> serde_json::Value { serde_json::from_slice(&std::fs::read(p).unwrap()).unwrap() };
+    let (a, b) = (json(run.join("baseline/metrics.json")), json(new.join("baseline/metrics.json")));
+    for split in ["val", "test", "back"] {
+        let (x, y) = (a[split]["psnr"].as_f64().unwrap(), b[split]["psnr"].as_f64().unwrap());
+        assert!((x - y).abs() < 0.01, "{split}: imported baseline {y} dB vs original {x} dB");
+    }
+
+    use std::os::unix::process::ExitStatusExt;
+    let killed = from_ga("killed", Some("stage-done:ssg"));
+    assert_eq!(killed.status.signal(), Some(9), "not killed: {:?}", killed.status);
+    resume(&dir.path().join("killed/ab"), "init-from");
+    for f in ["avatar.safetensors", "metrics.json", "refine/alignment.json"] {
+        let (x, y) =
+            (std::fs::read(new.join(f)).unwrap(), std::fs::read(dir.path().join("killed/ab").join(f)).unwrap());
+        assert!(x == y, "{f} differs after SIGKILL and resume of an --init-from run");
+    }
 }

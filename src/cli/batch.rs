@@ -224,6 +224,7 @@ fn fit_action(action: &TaskAction) -> anyhow::Result<()> {
             out: dir.parent().map(PathBuf::from).unwrap_or_default(),
             resume: Some(dir.clone()),
             head_model: None,
+            init_from: None,
             quiet: true,
         },
         TaskAction::Fresh { config, data, head_model, out, device } => super::fit::Args {
@@ -233,6 +234,7 @@ fn fit_action(action: &TaskAction) -> anyhow::Result<()> {
             out: out.clone(),
             resume: None,
             head_model: head_model.clone(),
+            init_from: None,
             quiet: true,
         },
     };

@@ -35,6 +35,11 @@ pub struct Args {
     /// Converted FLAME model (scripts/convert_flame.py) for real datasets; default: the built-in head.
     #[arg(long)]
     pub head_model: Option<PathBuf>,
+    /// Start the AvatarBack stages from a GaussianAvatars folder (point_cloud.ply with binding_0 +
+    /// flame_param.npz: `avatarback export --format gaussian-avatars`, or GaussianAvatars' own output) instead of
+    /// running `reconstruct`; it must be the avatar of `--data` (same timesteps and head model).
+    #[arg(long, conflicts_with = "resume")]
+    pub init_from: Option<PathBuf>,
     /// Hide the progress bar.
     #[arg(long)]
     pub quiet: bool,
@@ -69,6 +74,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         out: args.out,
         resume: args.resume,
         head_model: args.head_model,
+        init_from: args.init_from,
         device,
         backend,
         progress: !args.quiet,

@@ -38,6 +38,9 @@ pub struct FitOptions {
     pub resume: Option<PathBuf>,
     /// Converted FLAME model for real datasets; `None` = the built-in procedural head.
     pub head_model: Option<PathBuf>,
+    /// A GaussianAvatars folder (`point_cloud.ply` with `binding_0` + `flame_param.npz`, e.g. an avatar trained by
+    /// GaussianAvatars itself) that replaces the `reconstruct` stage: the AvatarBack stages start from it.
+    pub init_from: Option<PathBuf>,
     /// The compute device.
     pub device: Device,
     /// Which backend `device` is (recorded in `run.json`, so a resume picks the same one by default).
@@ -58,6 +61,9 @@ struct RunRecord {
     /// The backend the run started on (absent in runs made before it was recorded).
     #[serde(default)]
     device: Option<Backend>,
+    /// The GaussianAvatars folder the run starts from instead of `reconstruct`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    init_from: Option<PathBuf>,
 }
 
 /// The backend recorded in `<run>/run.json`, if the folder is a run that recorded one.
@@ -137,7 +143,13 @@ pub fn fit(opts: &FitOptions) -> anyhow::Result<FitSummary> {
         stop_at: opts.stop_at,
         warnings: Vec::new(),
     };
-    let planned = planned_stages(&config);
+    let mut planned = planned_stages(&config);
+    if let Some(dir) = &record.init_from {
+        let avatar = imported_baseline(dir, &subject)?;
+        ctx.resources.avatar = Some(avatar.clone());
+        ctx.resources.baseline = Some(avatar);
+        planned.retain(|s| s != super::reconstruct::NAME);
+    }
     for name in &planned {
         if crate::preempt::requested() {
             return Ok(interrupted(&run_dir, start, &mut ctx));
@@ -173,6 +185,23 @@ pub fn fit(opts: &FitOptions) -> anyhow::Result<FitSummary> {
         seconds: start.elapsed().as_secs_f64(),
         warnings,
     })
+}
+
+/// The avatar of the GaussianAvatars folder `dir`, bound to the subject's head model, with one set of head
+/// parameters per timestep of the subject's dataset.
+fn imported_baseline(dir: &Path, subject: &Subject) -> anyhow::Result<crate::avatar::Avatar> {
+    let avatar = crate::export::read_gaussian_avatars(dir, subject.head.clone())?;
+    if avatar.num_timesteps() != subject.flame.len() {
+        return Err(input_error(
+            dir.join("flame_param.npz"),
+            format!(
+                "holds {} timesteps but the dataset has {}; export the avatar that was trained on this dataset",
+                avatar.num_timesteps(),
+                subject.flame.len()
+            ),
+        ));
+    }
+    Ok(avatar)
 }
 
 /// The summary of a run that stopped before its last stage completed.
@@ -273,7 +302,19 @@ fn prepare_run(opts: &FitOptions) -> anyhow::Result<(PathBuf, FitConfig, RunReco
     }
     let run_dir = free_run_dir(&opts.out, &opts.config.name);
     std::fs::create_dir_all(&run_dir).with_context(|| format!("creating {}", run_dir.display()))?;
-    let record = RunRecord { data: opts.data.clone(), head_model: opts.head_model.clone(), device: Some(opts.backend) };
+    if let Some(dir) = &opts.init_from {
+        for f in ["point_cloud.ply", "flame_param.npz"] {
+            if !dir.join(f).is_file() {
+                return Err(input_error(dir.join(f), "missing: --init-from needs a GaussianAvatars folder"));
+            }
+        }
+    }
+    let record = RunRecord {
+        data: opts.data.clone(),
+        head_model: opts.head_model.clone(),
+        device: Some(opts.backend),
+        init_from: opts.init_from.clone(),
+    };
     let mut config = opts.config.clone();
     config.name = run_dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or(config.name);
     crate::files::write_atomically(&run_dir.join("config.toml"), config.to_toml().as_bytes())?;

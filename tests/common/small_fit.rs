@@ -59,6 +59,7 @@ pub fn run() -> &'static Path {
             out: root().join("runs"),
             resume: None,
             head_model: None,
+            init_from: None,
             device: Device::flex(),
             backend: avatarback::device::Backend::Cpu,
             progress: false,
