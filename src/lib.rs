@@ -10,7 +10,7 @@
 //! binds and trains Gaussians on it, [`pipeline`] runs the stages of a fit, [`prior`] is the tri-plane generator,
 //! [`ssg`] turns it into the subject's generator (inversion and the GCFSR refiner), [`asa`] aligns the avatar with it,
 //! [`data`] reads and writes datasets, [`metrics`] scores images, [`eval`] scores a run and writes its report, [`animate`] drives a trained avatar with
-//! motion from elsewhere and [`export`] hands it to other tools, [`cli`] is the command line; [`files`] writes
+//! motion from elsewhere and [`export`] hands it to other tools, [`view`] serves a run to a browser, [`cli`] is the command line; [`files`] writes
 //! outputs atomically, [`progress`] draws progress bars, [`run_folder`] keeps a training command's run folder, [`error`] classifies errors for exit codes and
 //! [`failpoint`] lets tests crash the process. [`batch`] runs many subjects' fits on Slurm or a local process pool, and
 //! [`preempt`] turns a cluster's SIGUSR1 into a checkpoint.
@@ -40,4 +40,5 @@ pub mod run_folder;
 pub mod splat;
 pub mod ssg;
 pub mod tensor_ops;
+pub mod view;
 pub mod wgsl;

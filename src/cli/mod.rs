@@ -19,6 +19,7 @@ pub mod judge;
 pub mod render;
 pub mod train_prior;
 pub mod train_refiner;
+pub mod view;
 
 /// Complete 3D Gaussian head avatars from front-view captures (AvatarBack).
 #[derive(Debug, Parser)]
@@ -56,6 +57,8 @@ pub enum Command {
     Animate(animate::Args),
     /// Export a run's avatar: GaussianAvatars folder, posed 3DGS PLY, or posed mesh OBJ.
     Export(export::Args),
+    /// Serve a run to a browser: a 3D Gaussian splat viewer of its avatars, its comparison sheet and metrics.
+    View(view::Args),
     /// Many subjects: submit a manifest to Slurm or a local process pool, follow it, tabulate the results.
     #[command(subcommand)]
     Batch(batch::BatchCommand),
@@ -82,6 +85,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::EvalRefiner(args) => eval_refiner::run(args),
         Command::Animate(args) => animate::run(args),
         Command::Export(args) => export::run(args),
+        Command::View(args) => view::run(args),
         Command::Batch(cmd) => batch::run(cmd),
         Command::Bench(cmd) => bench::run(cmd),
         Command::Judge(cmd) => judge::run(cmd),
