@@ -184,12 +184,20 @@ void main() {
     resetView();
   }
 
+  // The page's fragment may choose the first view: #yaw=150&pitch=10 (degrees; yaw 0 faces the avatar),
+  // &variant=baseline, &t=3.
+  const fragment = new URLSearchParams(location.hash.slice(1));
+  const fragmentNumber = (key, fallback) => {
+    const v = Number(fragment.get(key));
+    return fragment.has(key) && Number.isFinite(v) ? v : fallback;
+  };
+
   function resetView() {
     if (!camera.home) return;
     camera.target = camera.home.target.slice();
     camera.dist = camera.home.dist;
-    camera.yaw = 0;
-    camera.pitch = 0.15;
+    camera.yaw = (fragmentNumber('yaw', 0) * Math.PI) / 180;
+    camera.pitch = Math.max(-1.5, Math.min(1.5, (fragmentNumber('pitch', 8.6) * Math.PI) / 180));
   }
 
   // ---- Splats ------------------------------------------------------------------------------------------------
@@ -394,13 +402,17 @@ void main() {
       });
       toggle.appendChild(b);
     }
-    state.variant = run.variants.some((v) => v.key === 'final') ? 'final' : run.variants[0].key;
+    const wanted = fragment.get('variant') || 'final';
+    state.variant = run.variants.some((v) => v.key === wanted) ? wanted : run.variants[run.variants.length - 1].key;
     for (const b of toggle.children) b.setAttribute('aria-pressed', String(b.dataset.variant === state.variant));
 
     const slider = $('timestep');
     slider.max = String(Math.max(0, run.timesteps - 1));
     slider.disabled = run.timesteps < 2;
     $('play').disabled = run.timesteps < 2;
+    state.t = Math.min(Math.max(0, Math.round(fragmentNumber('t', 0))), Math.max(0, run.timesteps - 1));
+    slider.value = String(state.t);
+    $('timestep-value').textContent = String(state.t);
     const setTimestep = (t) => {
       state.t = t;
       slider.value = String(t);
