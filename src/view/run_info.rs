@@ -7,6 +7,7 @@ use std::path::Path;
 use serde_json::{json, Value};
 
 use super::splats::SplatSource;
+use crate::avatar::Avatar;
 use crate::pipeline::run_avatar::{OpenRun, Variant};
 
 /// The toggle's label of `variant` in `run`.
@@ -33,7 +34,7 @@ pub fn run_json(run: &OpenRun, source: &SplatSource) -> Value {
             })
         })
         .collect();
-    let timesteps = source.variants().iter().filter_map(|&v| source.avatar(v)).map(|a| a.num_timesteps()).min();
+    let timesteps = source.variants().iter().filter_map(|&v| source.avatar(v)).map(Avatar::num_timesteps).min();
     let opts = run.render_options();
     let final_metrics = read_json(&run.dir.join("metrics.json"));
     let baseline_metrics =
