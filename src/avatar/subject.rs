@@ -89,12 +89,7 @@ fn views_of(ds: &Dataset, device: &Device, white: bool) -> anyhow::Result<Vec<Vi
     let mut views = Vec::with_capacity(ds.len());
     for (i, frame) in ds.frames.iter().enumerate() {
         let img = ds.image(i)?;
-        let rgb = if white {
-            img.rgb.clone()
-        } else {
-            // rgb = fg·α + (1 − α) on white, so on black it is rgb − (1 − α).
-            img.rgb.iter().enumerate().map(|(k, &v)| v - (1.0 - img.mask[k / 3])).collect()
-        };
+        let rgb = img.rgb_over(white);
         let shape = [img.height as usize, img.width as usize, 3];
         views.push(View {
             camera: frame.camera,

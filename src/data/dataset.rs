@@ -81,6 +81,14 @@ impl FrameImage {
         Tensor::from_data(TensorData::new(self.rgb.clone(), shape), device)
     }
 
+    /// RGB composited over white (as stored) or black: over black, rgb − (1 − α), since rgb = fg·α + (1 − α).
+    pub fn rgb_over(&self, white: bool) -> Vec<f32> {
+        if white {
+            return self.rgb.clone();
+        }
+        self.rgb.iter().enumerate().map(|(k, &v)| v - (1.0 - self.mask[k / 3])).collect()
+    }
+
     /// The mask as a tensor \[H,W\].
     pub fn mask_tensor(&self, device: &Device) -> Tensor<2> {
         let shape = [self.height as usize, self.width as usize];

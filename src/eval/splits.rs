@@ -54,12 +54,7 @@ pub struct AzimuthRecord {
 /// A frame's ground truth over the run's background, and its foreground mask.
 pub fn ground_truth(ds: &Dataset, i: usize, white: bool) -> anyhow::Result<(Rgb, Vec<f32>)> {
     let img = ds.image(i)?;
-    let data = if white {
-        img.rgb.clone()
-    } else {
-        // Stored over white: rgb = fg·α + (1 − α), so over black it is rgb − (1 − α).
-        img.rgb.iter().enumerate().map(|(k, &v)| v - (1.0 - img.mask[k / 3])).collect()
-    };
+    let data = img.rgb_over(white);
     Ok((Rgb { data, height: img.height as usize, width: img.width as usize }.clamped(), img.mask.clone()))
 }
 

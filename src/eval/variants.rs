@@ -16,6 +16,7 @@ use crate::avatar::import::read_avatar;
 use crate::avatar::{Avatar, FitConfig};
 use crate::error::input_error;
 use crate::head::HeadModel;
+use crate::pipeline::run_avatar::{OpenRun, Variant as RunVariant};
 use crate::splat::{render, Camera, Gaussians, RenderOptions};
 
 /// A renderable avatar.
@@ -75,35 +76,25 @@ pub struct RunInputs {
 
 /// Reads the run folder at `run` (its dataset overridden by `data` when given).
 pub fn load_run(run: &Path, data: Option<&Path>, device: &Device) -> anyhow::Result<RunInputs> {
-    let cfg_path = run.join("config.toml");
-    let text = std::fs::read_to_string(&cfg_path)
-        .map_err(|e| input_error(&cfg_path, format!("not a run folder (cannot read config.toml: {e})")))?;
-    let config = FitConfig::from_toml(&text).map_err(|e| input_error(&cfg_path, e.to_string()))?;
-    let (recorded_data, head_model) = crate::pipeline::run::recorded_inputs(run)?;
-    let data = data.map_or(recorded_data, Path::to_path_buf);
-    let head = || match &head_model {
-        Some(p) => HeadModel::load_flame(p, device),
-        None => Ok(HeadModel::procedural(device)),
+    let open = OpenRun::open(run)?;
+    let options = open.render_options();
+    let avatar = |v: RunVariant| -> anyhow::Result<(PathBuf, Avatar)> {
+        let path = open.avatar_path(v)?;
+        Ok((path.clone(), read_avatar(&path, open.head(device)?)?))
     };
-    let options = crate::pipeline::outputs::final_render_options(&config);
-    let final_path = run.join("avatar.safetensors");
-    if !final_path.is_file() {
-        return Err(input_error(&final_path, "missing: the run has not finished (resume it with fit --resume)"));
-    }
-    let baseline_path = run.join("baseline/avatar.safetensors");
     let mut variants = Vec::new();
-    if baseline_path.is_file() {
-        let avatar = read_avatar(&baseline_path, head()?)?;
-        variants.push(bound("baseline", "GaussianAvatars (baseline)", baseline_path, avatar, options));
-        let avatar = read_avatar(&final_path, head()?)?;
-        variants.push(bound("avatarback", "AvatarBack", final_path, avatar, options));
+    if open.has_separate_baseline() {
+        let (path, a) = avatar(RunVariant::Baseline)?;
+        variants.push(bound("baseline", "GaussianAvatars (baseline)", path, a, options));
+        let (path, a) = avatar(RunVariant::Final)?;
+        variants.push(bound("avatarback", "AvatarBack", path, a, options));
     } else {
-        let label =
-            if config.stages.iter().any(|s| s.starts_with("refine")) { "AvatarBack" } else { "GaussianAvatars" };
-        let avatar = read_avatar(&final_path, head()?)?;
-        variants.push(bound("avatar", label, final_path, avatar, options));
+        let label = if open.is_avatarback() { "AvatarBack" } else { "GaussianAvatars" };
+        let (path, a) = avatar(RunVariant::Final)?;
+        variants.push(bound("avatar", label, path, a, options));
     }
-    Ok(RunInputs { config, data, variants })
+    let data = data.map_or_else(|| open.data_dir.clone(), Path::to_path_buf);
+    Ok(RunInputs { config: open.config, data, variants })
 }
 
 fn bound(key: &str, label: &str, source: PathBuf, avatar: Avatar, options: RenderOptions) -> Variant {

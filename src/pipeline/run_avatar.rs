@@ -58,11 +58,11 @@ impl OpenRun {
         if !dir.is_dir() {
             return Err(input_error(dir, "no such run folder"));
         }
-        let (data_dir, head_model) = recorded_inputs(dir)?;
         let cfg_path = dir.join("config.toml");
         let text = std::fs::read_to_string(&cfg_path)
             .map_err(|e| input_error(&cfg_path, format!("not a run folder (cannot read: {e})")))?;
         let config = FitConfig::from_toml(&text).map_err(|e| input_error(&cfg_path, e.to_string()))?;
+        let (data_dir, head_model) = recorded_inputs(dir)?;
         Ok(Self { dir: dir.to_path_buf(), config, data_dir, head_model })
     }
 
