@@ -2,6 +2,7 @@
 
 use burn::prelude::*;
 
+use super::columns::{SplatArrays, SplatColumns};
 use crate::splat::Gaussians;
 
 /// Gaussians in host memory, in the stored parametrisation (what a PLY holds).
@@ -74,38 +75,23 @@ impl GaussianCloud {
         }
     }
 
-    /// Checks that all arrays agree with `len()`.
-    pub(super) fn check_lengths(&self) -> Result<(), LengthMismatch> {
-        let n = self.len();
-        let k = self.sh_coeffs();
-        let checks = [
-            ("means", self.means.len(), n * 3),
-            ("quats", self.quats.len(), n * 4),
-            ("log_scales", self.log_scales.len(), n * 3),
-            ("sh", self.sh.len(), n * k * 3),
-        ];
-        for (name, got, want) in checks {
-            if got != want {
-                return Err(LengthMismatch { name, got, want });
-            }
+    /// The arrays the PLY writer reads.
+    pub(super) fn arrays(&self) -> SplatArrays<'_> {
+        SplatArrays {
+            means: &self.means,
+            quats: &self.quats,
+            log_scales: &self.log_scales,
+            opacities: &self.opacities,
+            sh: &self.sh,
+            sh_degree: self.sh_degree,
+            scales: 3,
+            binding: self.binding.as_deref(),
         }
-        if let Some(b) = &self.binding {
-            if b.len() != n {
-                return Err(LengthMismatch { name: "binding", got: b.len(), want: n });
-            }
-        }
-        Ok(())
     }
-}
 
-/// A property array whose length does not match the number of splats.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
-#[error("{name} has {got} values, expected {want}")]
-pub struct LengthMismatch {
-    /// The property.
-    pub name: &'static str,
-    /// Values present.
-    pub got: usize,
-    /// Values expected.
-    pub want: usize,
+    /// The cloud of the columns read from a PLY with three scales.
+    pub(super) fn from_columns(c: SplatColumns) -> Self {
+        let SplatColumns { means, quats, log_scales, opacities, sh, sh_degree, binding } = c;
+        Self { means, quats, log_scales, opacities, sh, sh_degree, binding }
+    }
 }

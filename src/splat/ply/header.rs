@@ -8,14 +8,20 @@ use anyhow::Result;
 
 use crate::error::input_error;
 
-/// The property names of a PLY for SH degree `degree`, with or without a binding, in file order.
+/// The property names of a 3DGS PLY for SH degree `degree`, with or without a binding, in file order.
 pub fn property_names(degree: u32, binding: bool) -> Vec<String> {
+    splat_property_names(degree, 3, binding)
+}
+
+/// The property names of a splat PLY with `scales` scale properties (3 for 3DGS, 2 for 2DGS surfels), in file
+/// order.
+pub(crate) fn splat_property_names(degree: u32, scales: usize, binding: bool) -> Vec<String> {
     let k = ((degree + 1) * (degree + 1)) as usize;
     let mut names: Vec<String> =
         ["x", "y", "z", "nx", "ny", "nz", "f_dc_0", "f_dc_1", "f_dc_2"].map(String::from).into();
     names.extend((0..3 * (k - 1)).map(|i| format!("f_rest_{i}")));
     names.push("opacity".into());
-    names.extend((0..3).map(|i| format!("scale_{i}")));
+    names.extend((0..scales).map(|i| format!("scale_{i}")));
     names.extend((0..4).map(|i| format!("rot_{i}")));
     if binding {
         names.push("binding_0".into());

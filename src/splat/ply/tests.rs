@@ -81,3 +81,26 @@ fn defects_are_reported_with_the_file() {
     let e = read_ply(&dir.path().join("missing.ply")).unwrap_err().to_string();
     assert!(e.contains("missing.ply") && e.contains("cannot open"), "{e}");
 }
+
+#[test]
+fn two_scale_ascii_ply_reads_as_surfel_columns() {
+    let dir = tempfile::tempdir().unwrap();
+    let names = header::splat_property_names(0, 2, true);
+    let mut text = String::from("ply\nformat ascii 1.0\nelement vertex 1\n");
+    for n in &names {
+        text.push_str(&format!("property float {n}\n"));
+    }
+    text.push_str("end_header\n");
+    let vals: Vec<String> = (0..names.len()).map(|i| i.to_string()).collect();
+    text.push_str(&vals.join(" "));
+    text.push('\n');
+    let path = dir.path().join("surfel.ply");
+    std::fs::write(&path, text).unwrap();
+    assert_eq!(ply_scale_count(&path).unwrap(), 2);
+    // x y z (0..2), normals (3..5), f_dc (6..8), opacity 9, scale_0/1 10, 11, rot 12..15, binding 16.
+    let c = read_splats(&path, 2).unwrap();
+    assert_eq!((c.opacities, c.log_scales, c.quats), (vec![9.0], vec![10.0, 11.0], vec![12.0, 13.0, 14.0, 15.0]));
+    assert_eq!(c.binding, Some(vec![16]));
+    let e = read_ply(&path).unwrap_err().to_string();
+    assert!(e.contains("surfel.ply") && e.contains("2 scale_* properties, expected 3 (3D Gaussians)"), "{e}");
+}
