@@ -20,12 +20,14 @@ pub mod gpu;
 pub mod math;
 pub mod op;
 mod options;
+pub mod ply;
 
 use burn::prelude::*;
 
 use crate::splat::Camera;
 pub use cloud::SurfelCloud;
 pub use options::{DistortionForm, SurfelOptions, SurfelRadiusRule, SurfelSetup};
+pub use ply::{read_surfel_ply, write_surfel_ply};
 
 /// Channels of the op's image: r, g, b, alpha, Σ w z, normal x, y, z, median depth, distortion.
 pub const SURFEL_CHANNELS: usize = 10;
