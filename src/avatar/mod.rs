@@ -14,6 +14,7 @@ pub mod densify;
 pub mod evaluate;
 pub mod export;
 pub mod import;
+pub mod jacobian;
 pub mod model;
 pub mod optim;
 pub mod plot;
