@@ -1,45 +1,16 @@
 //! The similarity `x ↦ R(r)·diag(s)·x + t` as burn tensor ops, differentiable in s, r and t.
 //!
-//! R(r) = I + A·K + B·K², K = \[r\]×, θ = |r|, A = sin θ / θ, B = (1 − cos θ) / θ². Near θ = 0 both ratios are
-//! evaluated from their Taylor series (A = 1 − θ²/6 + θ⁴/120, B = ½ − θ²/24 + θ⁴/720), selected by a mask, so the
-//! value and the gradient stay finite and exact at r = 0, where ASA starts.
+//! R(r) is the batched Rodrigues map [`crate::avatar::jacobian::rotation_exp`] (shared with SurFhead's Jacobian
+//! blend skinning): R = I + A·K + B·K², K = \[r\]×, with A = sin θ/θ and B = (1 − cos θ)/θ² taken from their
+//! Taylor series near θ = 0, so the value and the gradient stay finite and exact at r = 0, where ASA starts.
 
 use burn::prelude::*;
 
-/// Below this θ² the Taylor series replace the ratios.
-const SMALL_ANGLE_SQ: f32 = 1e-6;
-
-/// The skew matrix \[r\]× \[3, 3\] of r \[1, 3\].
-fn skew(r: Tensor<2>) -> Tensor<2> {
-    let device = r.device();
-    // K = Σ_i r_i · E_i with the fixed generators E_x, E_y, E_z of so(3).
-    let generators: [[f32; 9]; 3] = [
-        [0.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0],
-        [0.0, 0.0, 1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0],
-        [0.0, -1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-    ];
-    let e = Tensor::<2>::from_data(TensorData::new(generators.concat(), [3, 9]), &device);
-    r.matmul(e).reshape([3, 3])
-}
+use crate::avatar::jacobian::rotation_exp;
 
 /// R(r) \[3, 3\] of a rotation vector r \[1, 3\] (Rodrigues).
 pub fn rotation_matrix(r: Tensor<2>) -> Tensor<2> {
-    let device = r.device();
-    let theta_sq = r.clone().square().sum(); // [1]
-    let small = theta_sq.clone().lower_elem(SMALL_ANGLE_SQ);
-    let safe_sq = theta_sq.clone().mask_fill(small.clone(), 1.0);
-    let theta = safe_sq.clone().sqrt();
-    let a_exact = theta.clone().sin() / theta.clone();
-    let b_exact = theta.cos().neg().add_scalar(1.0) / safe_sq;
-    let t2 = theta_sq.clone();
-    let t4 = theta_sq.clone().square();
-    let a_series = t2.clone().mul_scalar(-1.0 / 6.0).add_scalar(1.0) + t4.clone().mul_scalar(1.0 / 120.0);
-    let b_series = t2.mul_scalar(-1.0 / 24.0).add_scalar(0.5) + t4.mul_scalar(1.0 / 720.0);
-    let a = a_exact.mask_where(small.clone(), a_series);
-    let b = b_exact.mask_where(small, b_series);
-    let k = skew(r);
-    let eye = Tensor::<2>::eye(3, &device);
-    eye + k.clone() * a.reshape([1, 1]) + k.clone().matmul(k) * b.reshape([1, 1])
+    rotation_exp(r).reshape([3, 3])
 }
 
 /// Applies `x ↦ R(r)·diag(s)·x + t` to points \[N, 3\]; s, r, t are \[1, 3\].
