@@ -15,7 +15,7 @@ use avatarback::avatar::Avatar;
 use avatarback::data::npy::{write_npz, NpyArray, Npz};
 use avatarback::pipeline::run_avatar::{OpenRun, Variant};
 use avatarback::splat::camera::FrameCamera;
-use avatarback::splat::{render, Camera};
+use avatarback::splat::Camera;
 use burn::prelude::*;
 use common::small_fit;
 use glam::{Quat, Vec3};
@@ -77,7 +77,7 @@ fn load(variant: Variant) -> (OpenRun, Avatar) {
 /// The avatar at its own timestep rendered with the run's options, as the animation would write it.
 fn direct_render(run: &OpenRun, avatar: &Avatar, timestep: usize, camera: &Camera) -> RgbImage {
     let bg = Tensor::<1>::from_floats(run.background(), &Device::flex());
-    let rgb = render(&avatar.pose_current(timestep), camera, bg, &run.render_options(), None).rgb;
+    let rgb = avatar.pose_current(timestep).render(camera, bg, &run.render_options(), None).rgb;
     to_rgb8(&rgb.try_into_vec_as::<f32>().unwrap(), camera.width, camera.height)
 }
 
@@ -99,7 +99,7 @@ fn rigid_pose_render(run: &OpenRun, avatar: &Avatar, camera: &Camera) -> RgbImag
         .collect();
     let g = avatar.pose(&avatar.gaussian_values(), &rows, 0).0;
     let bg = Tensor::<1>::from_floats(run.background(), &Device::flex());
-    let rgb = render(&g, camera, bg, &run.render_options(), None).rgb;
+    let rgb = g.render(camera, bg, &run.render_options(), None).rgb;
     to_rgb8(&rgb.try_into_vec_as::<f32>().unwrap(), camera.width, camera.height)
 }
 

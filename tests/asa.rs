@@ -14,7 +14,7 @@ use avatarback::avatar::{Avatar, FitConfig};
 use avatarback::data::capture::{make_procedural_subject, CaptureConfig};
 use avatarback::head::HeadModel;
 use avatarback::pipeline::artifacts::Alignment;
-use avatarback::splat::{render, RenderOptions};
+use avatarback::splat::RenderOptions;
 use burn::prelude::*;
 
 fn capture() -> &'static Path {
@@ -65,7 +65,7 @@ fn views_through(tr: &Trainer, views: &[View], a: &Alignment) -> Vec<View> {
         .iter()
         .map(|v| {
             let g = tr.avatar.pose_mapped(&tr.avatar.gaussian_values(), &tr.avatar.head_values(), v.timestep, &map).0;
-            let out = render(&g, &v.camera, tr.background(), &tr.render_options(), None);
+            let out = g.render(&v.camera, tr.background(), &tr.render_options(), None);
             View { image: out.rgb, ..v.clone() }
         })
         .collect()
@@ -83,12 +83,12 @@ fn aligned_loss(tr: &Trainer, view: &View, x: [[f32; 3]; 3], opts: &RenderOption
     let pose_mapped = |t: usize, map: VertexMap| avatar.pose_mapped(&gaussians, &head, t, map).0;
     let g0 = pose(view.timestep);
     let background = tr.background().autodiff();
-    let out = render(&g0, &view.camera, background.clone(), opts, None);
+    let out = g0.render(&view.camera, background.clone(), opts, None);
     let target = view.image.clone().autodiff();
     let ctx = StepContext {
         step: 1,
         timestep: view.timestep,
-        gaussians: &g0,
+        posed: &g0,
         camera: &view.camera,
         render: &out,
         target: &target,

@@ -9,13 +9,14 @@ mod common;
 use std::path::Path;
 
 use avatarback::avatar::model::{group, Avatar};
+use avatarback::avatar::Posed;
 use avatarback::data::flame_param::read_flame_params;
 use avatarback::data::npy::{read_npz, NpyArray, NpyData, Npz};
 use avatarback::export::read_gaussian_avatars;
 use avatarback::head::{vertices_to_host, HeadModel, Region};
 use avatarback::pipeline::run_avatar::{OpenRun, Variant};
 use avatarback::splat::ply::read_ply;
-use avatarback::splat::{render, Camera, Gaussians, RenderOptions};
+use avatarback::splat::{render, Camera, RenderOptions};
 use burn::prelude::*;
 use common::small_fit;
 use glam::{Mat3, Vec3};
@@ -50,7 +51,8 @@ fn host(t: Tensor<2>) -> Vec<f32> {
 }
 
 /// The 3/4 view of the head at 64×64, rendered with every SH band the coefficients hold.
-fn view(g: &Gaussians, opts: &RenderOptions) -> Vec<f32> {
+fn view(posed: &Posed, opts: &RenderOptions) -> Vec<f32> {
+    let g = posed.gaussians().expect("a GaussianAvatars avatar");
     let centre: Vec3 = {
         let m = host(g.means.clone().mean_dim(0));
         Vec3::new(m[0], m[1], m[2])
@@ -158,7 +160,7 @@ fn gaussian_avatars_folder_has_the_ga_layout_and_round_trips() {
     let imported = read_gaussian_avatars(&out, HeadModel::procedural(&Device::flex())).unwrap();
     for ts in 0..t {
         let verts = vertices_to_host(imported.head.forward(&imported.head_params_at(&imported.head_values(), ts)));
-        let world = host(original.pose_current(ts).means);
+        let world = host(original.pose_current(ts).means().clone());
         for i in (0..n).step_by(37) {
             let f = imported.head.faces()[cloud.binding.as_ref().unwrap()[i] as usize];
             let (r, k, c) = face_frame(
@@ -196,7 +198,8 @@ fn posed_ply_is_a_world_space_3dgs_file_that_renders_like_the_avatar() {
     let cloud = read_ply(&full).unwrap();
     assert_eq!(cloud.sh_degree, 3);
     let opts = RenderOptions::default();
-    let d = max_abs(&view(&cloud.to_gaussians(&device), &opts), &view(&original.pose_current(1), &opts));
+    let d =
+        max_abs(&view(&Posed::Gaussians(cloud.to_gaussians(&device)), &opts), &view(&original.pose_current(1), &opts));
     assert!(d <= 1e-5, "degree 3: {d}");
 
     let dc = dir.path().join("dc.ply");
@@ -205,7 +208,7 @@ fn posed_ply_is_a_world_space_3dgs_file_that_renders_like_the_avatar() {
     assert_eq!(std::fs::metadata(&dc).unwrap().len() as usize, header + n * 68);
     let dc_opts = RenderOptions { sh_degree: 0, ..RenderOptions::default() };
     let d = max_abs(
-        &view(&read_ply(&dc).unwrap().to_gaussians(&device), &dc_opts),
+        &view(&Posed::Gaussians(read_ply(&dc).unwrap().to_gaussians(&device)), &dc_opts),
         &view(&original.pose_current(1), &dc_opts),
     );
     assert!(d <= 1e-5, "degree 0: {d}");
@@ -221,7 +224,7 @@ fn posed_ply_is_a_world_space_3dgs_file_that_renders_like_the_avatar() {
     rows[3] = row(&p.jaw_pose);
     rows[4] = row(&p.eyes_pose);
     let expected = original.pose(&original.gaussian_values(), &rows, 0).0;
-    let got = read_ply(&expressive).unwrap().to_gaussians(&device);
+    let got = Posed::Gaussians(read_ply(&expressive).unwrap().to_gaussians(&device));
     let d = max_abs(&view(&got, &opts), &view(&expected, &opts));
     assert!(d <= 1e-5, "expression: {d}");
     assert!(

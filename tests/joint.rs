@@ -20,7 +20,7 @@ use avatarback::pipeline::avatarback::frames::label_camera;
 use avatarback::pipeline::avatarback::joint::{JointInputs, JointPseudoViewLoss, PseudoCamera};
 use avatarback::prior::camera::orbit_label;
 use avatarback::prior::Generator;
-use avatarback::splat::{render, RenderOptions};
+use avatarback::splat::RenderOptions;
 use avatarback::ssg::gcfsr::Gcfsr;
 use avatarback::ssg::invert::InversionView;
 use burn::prelude::*;
@@ -104,12 +104,12 @@ fn one_backward_reaches_everything(device: &Device, label: &str) {
     let background = Tensor::<1>::from_floats(background_color(true), &ad);
     let opts = RenderOptions { sh_degree: 1, ..RenderOptions::default() };
     let view = &subject.train[0];
-    let out = render(&g0, &view.camera, background.clone(), &opts, None);
+    let out = g0.render(&view.camera, background.clone(), &opts, None);
     let target = view.image.clone().autodiff();
     let ctx = StepContext {
         step: 1,
         timestep: 0,
-        gaussians: &g0,
+        posed: &g0,
         camera: &view.camera,
         render: &out,
         target: &target,
@@ -188,7 +188,7 @@ fn pseudo_cameras_follow_the_heads_rigid_pose_across_timesteps() {
     let background = Tensor::<1>::from_floats(background_color(true), &device);
     let opts = RenderOptions { sh_degree: 0, ..RenderOptions::default() };
     let alpha = |t: usize, cam: &avatarback::splat::Camera| -> Vec<f32> {
-        let out = render(&avatar.pose_current(t), cam, background.clone(), &opts, None);
+        let out = avatar.pose_current(t).render(cam, background.clone(), &opts, None);
         out.alpha.try_into_vec_as::<f32>().unwrap()
     };
     let mse = |a: &[f32], b: &[f32]| a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f32>() / a.len() as f32;

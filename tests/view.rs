@@ -230,7 +230,9 @@ fn splat_buffers_decode_to_the_posed_gaussians() {
             assert_eq!((n, u32::from_le_bytes(body[12..16].try_into().unwrap())), (avatar.len(), 13));
             assert_eq!(body.len(), 16 + 52 * n);
             let f = floats(&body[16..]);
-            let cloud = GaussianCloud::from_gaussians(&pose_avatar(&avatar, frame));
+            let cloud = GaussianCloud::from_gaussians(
+                pose_avatar(&avatar, frame).gaussians().expect("a GaussianAvatars avatar"),
+            );
             let k = cloud.sh_coeffs();
             for i in (0..n).step_by((n / 97).max(1)) {
                 let r = &f[13 * i..13 * i + 13];
@@ -366,7 +368,7 @@ fn the_page_draws_the_avatar_in_headless_chromium() {
     // The project's renderer, from the page's camera, on the DC colours the page draws.
     let final_avatar = &avatars[1].1;
     let frame = &avatar_frames(final_avatar)[0];
-    let g = posed_cloud(final_avatar, frame, 0).to_gaussians(&Device::flex());
+    let g = posed_cloud(final_avatar, frame, 0).into_gaussian_cloud().to_gaussians(&Device::flex());
     let v = |s: &str| Vec3::from_slice(&numbers(field(title, s)));
     let fovy: f32 = field(title, "fovy").parse().unwrap();
     let f = h as f32 / 2.0 / (fovy / 2.0).tan();

@@ -10,8 +10,8 @@
 use burn::prelude::*;
 
 use crate::avatar::model::{head_group, Avatar};
+use crate::avatar::Posed;
 use crate::head::FlameParams;
-use crate::splat::Gaussians;
 
 /// The per-timestep head parameters of one frame (docs/avatar.md §5.4 names; axis-angle rotations).
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -92,8 +92,8 @@ pub fn avatar_frames(avatar: &Avatar) -> Vec<MotionFrame> {
         .collect()
 }
 
-/// Renderer Gaussians of `avatar` (its identity and Gaussians) posed by `frame`.
-pub fn pose_avatar(avatar: &Avatar, frame: &MotionFrame) -> Gaussians {
+/// `avatar` (its identity and primitives) posed by `frame`.
+pub fn pose_avatar(avatar: &Avatar, frame: &MotionFrame) -> Posed {
     let rows = frame.rows(avatar.head.device());
     avatar.pose(&avatar.gaussian_values(), &rows, 0).0
 }

@@ -24,7 +24,7 @@ use crate::avatar::plot::to_rgb8;
 use crate::avatar::Avatar;
 use crate::error::input_error;
 use crate::pipeline::run_avatar::{OpenRun, Variant};
-use crate::splat::{render, Camera, RenderOptions};
+use crate::splat::{Camera, RenderOptions};
 
 /// Most frames one animation may have.
 pub const MAX_FRAMES: usize = 100_000;
@@ -160,10 +160,9 @@ fn plan(opts: &AnimateOptions) -> anyhow::Result<Plan> {
     Ok(Plan { run, avatars, variants, driven, camera, mode, kind: motion.kind, source_frames, out })
 }
 
-/// Mean position of the avatar's Gaussians posed by `frame`.
+/// Mean position of the avatar's primitives posed by `frame`.
 fn centre_of(avatar: &Avatar, frame: &MotionFrame) -> Vec3 {
-    let v = pose_avatar(avatar, frame).means.mean_dim(0).try_into_vec_as::<f32>().expect("f32 means");
-    Vec3::new(v[0], v[1], v[2])
+    pose_avatar(avatar, frame).centre()
 }
 
 /// Refuses an output path that is a file or a folder with other contents (it would be replaced).
@@ -249,8 +248,7 @@ fn render_panel(
     background: &Tensor<1>,
     opts: &RenderOptions,
 ) -> RgbImage {
-    let gaussians = pose_avatar(avatar, frame);
-    let rgb = render(&gaussians, camera, background.clone(), opts, None).rgb;
+    let rgb = pose_avatar(avatar, frame).render(camera, background.clone(), opts, None).rgb;
     to_rgb8(&rgb.try_into_vec_as::<f32>().expect("f32 image"), camera.width, camera.height)
 }
 

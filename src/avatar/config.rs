@@ -40,6 +40,9 @@ pub struct FitConfig {
     /// The AvatarBack stages' settings (`ssg`, `synthesize`, `refine`).
     #[serde(default)]
     pub avatarback: crate::pipeline::avatarback::AvatarBackConfig,
+    /// Which avatar is trained: GaussianAvatars (default) or SurFhead.
+    #[serde(default)]
+    pub avatar: super::kind::AvatarSection,
 }
 
 /// The training recipe (docs/avatar.md §4). Iterations count from 1, as in GaussianAvatars.
@@ -108,6 +111,44 @@ pub struct TrainConfig {
     pub adam: AdamConfig,
     /// Record loss and PSNR of the training view every this many iterations for the curve.
     pub log_interval: u64,
+    /// SurFhead avatars only: the geometry losses and the blend-weight learning rate.
+    #[serde(default)]
+    pub surfel: SurfelTrainConfig,
+}
+
+/// The SurFhead additions to the recipe (docs/avatar.md §10; defaults are SurFhead's published recipe).
+/// Iteration thresholds count like `iterations`: a loss is on for iterations strictly above its `from_iter`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SurfelTrainConfig {
+    /// Weight of the normal-consistency loss mean(1 − ⟨n_rendered, n_depth⟩) (SurFhead 0.05).
+    pub lambda_normal: f64,
+    /// The normal loss is on after this iteration (SurFhead 70 000 of 300 000).
+    pub normal_from_iter: u64,
+    /// Weight of the depth-distortion loss mean(distortion) (SurFhead 100 with the mapped-depth form).
+    pub lambda_dist: f64,
+    /// The distortion loss is on after this iteration (SurFhead 30 000).
+    pub dist_from_iter: u64,
+    /// Surface depth for the normal loss: (1 − r)·expected + r·median (SurFhead 1: the median depth).
+    pub depth_ratio: f32,
+    /// Distortion sum: `mapped_depth` (SurFhead's) or `gsplat`.
+    pub distortion: crate::splat::surfel::DistortionForm,
+    /// Learning rate of the blend-weight logits (SurFhead 0.001).
+    pub blend_weight_lr: f64,
+}
+
+impl Default for SurfelTrainConfig {
+    fn default() -> Self {
+        Self {
+            lambda_normal: 0.05,
+            normal_from_iter: 70_000,
+            lambda_dist: 100.0,
+            dist_from_iter: 30_000,
+            depth_ratio: 1.0,
+            distortion: crate::splat::surfel::DistortionForm::MappedDepth,
+            blend_weight_lr: 0.001,
+        }
+    }
 }
 
 /// Renderer options that a run may change (the rest are GaussianAvatars parity).
@@ -266,6 +307,23 @@ mod tests {
         assert_eq!(ga.train.iterations, 600_000);
         assert_eq!(ga.train.densification_interval, 2000);
         assert_eq!(ga.stages, vec!["reconstruct".to_string()]);
+        assert_eq!(ga.avatar.kind(), crate::avatar::AvatarKind::GaussianAvatars);
+        let sf = FitConfig::from_toml(include_str!("../../configs/surfhead.toml")).unwrap();
+        assert_eq!(sf.avatar.kind(), crate::avatar::AvatarKind::Surfhead { jacobian_blend: true });
+        assert_eq!(
+            (sf.train.iterations, sf.train.densification_interval, sf.train.opacity_reset_interval),
+            (300_000, 1000, 30_000)
+        );
+        assert_eq!(sf.train.surfel, SurfelTrainConfig::default());
+        let demo = FitConfig::from_toml(include_str!("../../configs/surfhead_demo.toml")).unwrap();
+        assert!(demo.avatar.kind().is_surfhead());
+        assert_eq!((demo.train.surfel.dist_from_iter, demo.train.surfel.normal_from_iter), (120, 280));
+        // The SurFhead demo is the GaussianAvatars demo with only the avatar changed.
+        let ga_demo = FitConfig::demo();
+        assert_eq!(
+            (demo.stages.clone(), demo.capture.clone(), demo.avatarback.clone()),
+            (ga_demo.stages, ga_demo.capture, ga_demo.avatarback)
+        );
     }
 
     #[test]

@@ -43,6 +43,8 @@ pub struct DensifyInput<'a> {
     pub local_quats: &'a [f32],
     /// Local log scales [N·3].
     pub local_log_scales: &'a [f32],
+    /// Log scales per primitive: 3 for Gaussians, 2 for surfels (whose split samples stay in the disk's plane).
+    pub scale_dims: usize,
     /// Logit opacities \[N\].
     pub logit_opacity: &'a [f32],
     /// Face scale k_f of each Gaussian's face on the current posed mesh \[N\].
@@ -62,7 +64,7 @@ pub struct DensifyPlan {
     pub fresh: Vec<bool>,
     /// Local means of split children, by new row index.
     pub mean_overrides: Vec<(usize, [f32; 3])>,
-    /// Local log scales of split children, by new row index.
+    /// Local log scales of split children, by new row index (the first `scale_dims` entries are used).
     pub log_scale_overrides: Vec<(usize, [f32; 3])>,
     /// New binding.
     pub binding: Vec<u32>,
@@ -149,17 +151,28 @@ fn mark(n: usize, rows: &[usize]) -> Vec<bool> {
 
 /// max over axes of k_f·exp(s_local).
 fn max_world_scale(input: &DensifyInput, i: usize) -> f32 {
-    let s = &input.local_log_scales[3 * i..3 * i + 3];
-    input.face_scale[i] * s.iter().fold(f32::NEG_INFINITY, |a, &b| a.max(b)).exp()
+    input.face_scale[i] * max_log_scale(log_scales_of(input, i)).exp()
+}
+
+/// The local log scales of primitive `i`.
+fn log_scales_of<'a>(input: &DensifyInput<'a>, i: usize) -> &'a [f32] {
+    let d = input.scale_dims;
+    &input.local_log_scales[d * i..d * i + d]
+}
+
+/// The largest of a primitive's log scales.
+fn max_log_scale(s: &[f32]) -> f32 {
+    s.iter().fold(f32::NEG_INFINITY, |a, &b| a.max(b))
 }
 
 /// A split child: μ = R(q_local)·ε + μ_local with ε ~ N(0, diag(k_f·exp(s_local))) (GA's quirk: a world-scale
 /// sample added in the local frame), s_local − ln(0.8·N).
 fn split_child(input: &DensifyInput, i: usize, rng: &mut ChaCha8Rng) -> ([f32; 3], [f32; 3]) {
-    let s = &input.local_log_scales[3 * i..3 * i + 3];
+    let s = log_scales_of(input, i);
     let mu = &input.local_means[3 * i..3 * i + 3];
     let q = &input.local_quats[4 * i..4 * i + 4];
-    let std: [f32; 3] = [0, 1, 2].map(|a| input.face_scale[i] * s[a].exp());
+    // A surfel has no third axis: its children are sampled in the disk's plane (2DGS pads the std with 0).
+    let std: [f32; 3] = [0, 1, 2].map(|a| s.get(a).map_or(0.0, |v| input.face_scale[i] * v.exp()));
     let eps: [f32; 3] = std.map(|sd| sd * standard_normal(rng));
     let r = quat_to_matrix(q);
     let mut mean = [0.0f32; 3];
@@ -167,7 +180,9 @@ fn split_child(input: &DensifyInput, i: usize, rng: &mut ChaCha8Rng) -> ([f32; 3
         mean[a] = mu[a] + r[a][0] * eps[0] + r[a][1] * eps[1] + r[a][2] * eps[2];
     }
     let shrink = (0.8 * SPLIT_CHILDREN as f32).ln();
-    (mean, [s[0] - shrink, s[1] - shrink, s[2] - shrink])
+    let mut scales = [0.0f32; 3];
+    scales.iter_mut().zip(s).for_each(|(o, v)| *o = v - shrink);
+    (mean, scales)
 }
 
 /// A standard normal sample by Box–Muller (explicit, so the stream is stable across `rand` versions).
@@ -216,8 +231,10 @@ fn should_prune(r: &Row, input: &DensifyInput, p: &DensifyParams) -> bool {
     let Some(max_screen) = p.max_screen_size else { return false };
     // New rows have no screen statistics yet (GA resets them on densification).
     let radius = if r.fresh { 0.0 } else { input.max_radii[i] };
-    let s = r.log_scale.unwrap_or([0, 1, 2].map(|a| input.local_log_scales[3 * i + a]));
-    let world = input.face_scale[i] * s.iter().fold(f32::NEG_INFINITY, |a, &b| a.max(b)).exp();
+    let d = input.scale_dims;
+    let own = log_scales_of(input, i);
+    let max = r.log_scale.map_or_else(|| max_log_scale(own), |s| max_log_scale(&s[..d]));
+    let world = input.face_scale[i] * max.exp();
     radius > max_screen || world > p.big_extent_factor * p.extent
 }
 
@@ -254,6 +271,7 @@ mod tests {
                 local_means: &self.means,
                 local_quats: &self.quats,
                 local_log_scales: &self.scales,
+                scale_dims: 3,
                 logit_opacity: &self.opacity,
                 face_scale: &self.k,
                 binding: &self.binding,

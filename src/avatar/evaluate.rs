@@ -10,7 +10,7 @@ use super::model::Avatar;
 use super::plot::to_rgb8;
 use super::train::View;
 use crate::metrics::{mean_scores, score_image, ImageScores};
-use crate::splat::{render, Camera, RenderOptions};
+use crate::splat::{Camera, RenderOptions};
 
 /// Mean scores of one split.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -41,8 +41,7 @@ pub fn score_views(avatar: &Avatar, views: &[View], background: &Tensor<1>, opts
 
 /// The avatar rendered at a view's camera and timestep, \[H, W, 3\] in \[0, 1\] (not clamped).
 pub fn render_view(avatar: &Avatar, view: &View, background: &Tensor<1>, opts: &RenderOptions) -> Tensor<3> {
-    let g = avatar.pose_current(view.timestep);
-    render(&g, &view.camera, background.clone(), opts, None).rgb
+    avatar.pose_current(view.timestep).render(&view.camera, background.clone(), opts, None).rgb
 }
 
 fn score_image_of(rgb: &Tensor<3>, view: &View) -> ImageScores {
@@ -75,9 +74,7 @@ pub fn orbit_camera(centre: Vec3, azimuth_deg: f32, resolution: u32, cfg: &EvalC
 
 /// Mean world position of the avatar's Gaussians at `timestep` (the turntable centre).
 pub fn avatar_centre(avatar: &Avatar, timestep: usize) -> Vec3 {
-    let means = avatar.pose_current(timestep).means.mean_dim(0);
-    let v = means.try_into_vec_as::<f32>().expect("f32");
-    Vec3::new(v[0], v[1], v[2])
+    avatar.pose_current(timestep).centre()
 }
 
 /// Turntable frames of the avatar at `timestep`, with their azimuths in degrees.
@@ -88,14 +85,53 @@ pub fn turntable(
     background: &Tensor<1>,
     opts: &RenderOptions,
 ) -> Vec<(f32, RgbImage)> {
-    let g = avatar.pose_current(timestep);
-    let centre = avatar_centre(avatar, timestep);
+    let posed = avatar.pose_current(timestep);
+    let centre = posed.centre();
     turntable_cameras(centre, cfg)
         .into_iter()
         .map(|(az, cam)| {
-            let rgb = render(&g, &cam, background.clone(), opts, None).rgb;
+            let rgb = posed.render(&cam, background.clone(), opts, None).rgb;
             let data = rgb.try_into_vec_as::<f32>().expect("f32 image");
             (az, to_rgb8(&data, cam.width, cam.height))
         })
         .collect()
+}
+
+/// For a SurFhead avatar, turntable frames of its rendered world-space normals (colour (n/α + 1)/2 over white,
+/// n the alpha-weighted normal sum): the surface the surfels form. `None` for Gaussians, which render no normals.
+pub fn normal_turntable(
+    avatar: &Avatar,
+    timestep: usize,
+    cfg: &EvalConfig,
+    opts: &RenderOptions,
+) -> Option<Vec<RgbImage>> {
+    let posed = avatar.pose_current(timestep);
+    posed.gaussians().is_none().then(|| {
+        let centre = posed.centre();
+        let background = Tensor::<1>::ones([3], avatar.head.device());
+        let form = crate::splat::surfel::DistortionForm::MappedDepth;
+        turntable_cameras(centre, cfg)
+            .into_iter()
+            .map(|(_, cam)| {
+                let (_, surface) = posed.render_surface(&cam, background.clone(), opts, form, None);
+                let surface = surface.expect("surfels render their normals");
+                to_rgb8(&normal_colours(&surface.normals_world(&cam), &surface.alpha), cam.width, cam.height)
+            })
+            .collect()
+    })
+}
+
+/// (n/α + 1)/2 where α > 0, blended over white by α, as interleaved RGB.
+fn normal_colours(normals: &Tensor<3>, alpha: &Tensor<2>) -> Vec<f32> {
+    let n = normals.try_to_vec_as::<f32>().expect("f32 normals");
+    let a = alpha.try_to_vec_as::<f32>().expect("f32 alpha");
+    let mut out = Vec::with_capacity(n.len());
+    for (px, &alpha) in n.chunks_exact(3).zip(&a) {
+        let len = (px[0] * px[0] + px[1] * px[1] + px[2] * px[2]).sqrt().max(1e-8);
+        for c in px {
+            let colour = 0.5 * (c / len + 1.0);
+            out.push(alpha * colour + (1.0 - alpha));
+        }
+    }
+    out
 }

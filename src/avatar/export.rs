@@ -7,24 +7,40 @@ use std::path::Path;
 use anyhow::Context;
 
 use super::checkpoint::{serialize_tensors, HostTensor};
-use super::model::{Avatar, GAUSSIAN_GROUPS, HEAD_GROUPS};
+use super::model::{Avatar, HEAD_GROUPS};
+use super::posed::Posed;
 use crate::files::write_atomically;
 use crate::splat::ply::{write_ply, GaussianCloud};
+use crate::splat::surfel::ply::write_surfel_ply;
+use crate::splat::surfel::SurfelCloud;
 
-/// Writes the avatar posed at `timestep` as a standard 3DGS PLY (world space) with the binding as `binding_0`.
+/// Writes the avatar posed at `timestep` in world space with the binding as `binding_0`: a standard 3DGS PLY for
+/// Gaussians, the 2DGS layout (two scales, Jacobians folded into rotation and scales) for surfels.
 pub fn write_point_cloud(path: &Path, avatar: &Avatar, timestep: usize) -> anyhow::Result<()> {
-    let g = avatar.pose_current(timestep);
-    let mut cloud = GaussianCloud::from_gaussians(&g);
-    cloud.binding = Some(avatar.binding().iter().map(|&b| b as i32).collect());
-    write_ply(path, &cloud).with_context(|| format!("writing {}", path.display()))
+    write_posed_ply(path, &avatar.pose_current(timestep), avatar.binding())
 }
 
-/// The bound avatar as named tensors: `gaussians/<group>` (local values), `binding` \[N\] i32,
+/// Writes posed primitives as [`write_point_cloud`] does.
+pub fn write_posed_ply(path: &Path, posed: &Posed, binding: &[u32]) -> anyhow::Result<()> {
+    let binding: Vec<i32> = binding.iter().map(|&b| b as i32).collect();
+    match posed {
+        Posed::Gaussians(g) => {
+            let mut cloud = GaussianCloud::from_gaussians(g);
+            cloud.binding = Some(binding);
+            write_ply(path, &cloud).with_context(|| format!("writing {}", path.display()))
+        }
+        Posed::Surfels(s) => write_surfel_ply(path, &SurfelCloud::from_surfels(s), Some(&binding))
+            .with_context(|| format!("writing {}", path.display())),
+    }
+}
+
+/// The bound avatar as named tensors: `gaussians/<group>` (local values; a SurFhead avatar has two log-scale
+/// columns and, with Jacobian blending, `gaussians/blend_weights`), `binding` \[N\] i32,
 /// `head/<name>` [T, ·] per-timestep parameters, `head/shape` [1, S], `head/static_offset` [1, V, 3], `faces` [F, 3].
 pub fn avatar_tensors(avatar: &Avatar) -> BTreeMap<String, HostTensor> {
     let mut t = BTreeMap::new();
-    for (name, g) in GAUSSIAN_GROUPS.iter().zip(&avatar.gaussians) {
-        t.insert(format!("gaussians/{name}"), HostTensor::from_float(&g.value));
+    for g in &avatar.gaussians {
+        t.insert(format!("gaussians/{}", g.name), HostTensor::from_float(&g.value));
     }
     for (name, g) in HEAD_GROUPS.iter().zip(&avatar.head_params) {
         t.insert(format!("head/{name}"), HostTensor::from_float(&g.value));

@@ -14,7 +14,8 @@ use rand::SeedableRng;
 
 use super::checkpoint::HostTensor;
 use super::export::read_avatar_tensors;
-use super::model::{Avatar, GAUSSIAN_GROUPS, HEAD_GROUPS};
+use super::kind::AvatarKind;
+use super::model::{Avatar, BLEND_WEIGHTS_GROUP, HEAD_GROUPS};
 use super::optim::ParamGroup;
 use crate::error::input_error;
 use crate::head::{FlameParams, HeadModel};
@@ -38,13 +39,15 @@ fn avatar_from_tensors(tensors: &BTreeMap<String, HostTensor>, head: HeadModel) 
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
     let sh_rest = float::<2>(tensors, "gaussians/sh_rest", &device)?;
     let degree = sh_degree_of(sh_rest.dims()[1])?;
-    let mut avatar = Avatar::new(head, &zeros, degree, &mut rng).map_err(|e| e.to_string())?;
+    let kind = kind_of(tensors)?;
+    let mut avatar = Avatar::with_kind(kind, head, &zeros, degree, &mut rng).map_err(|e| e.to_string())?;
     let n = binding.len();
-    for (i, name) in GAUSSIAN_GROUPS.iter().enumerate() {
+    for i in 0..avatar.gaussians.len() {
+        let name = avatar.gaussians[i].name.clone();
         let cols = avatar.gaussians[i].cols();
         let value = float(tensors, &format!("gaussians/{name}"), &device)?;
         expect_shape(&format!("gaussians/{name}"), &value.dims(), &[n, cols])?;
-        avatar.gaussians[i] = ParamGroup::new(*name, value);
+        avatar.gaussians[i] = ParamGroup::new(&name, value);
     }
     for (i, name) in HEAD_GROUPS.iter().enumerate() {
         let cols = avatar.head_params[i].cols();
@@ -63,6 +66,19 @@ fn avatar_from_tensors(tensors: &BTreeMap<String, HostTensor>, head: HeadModel) 
 }
 
 /// The SH degree whose higher coefficients fill `cols` columns (degree 0 keeps a one-column placeholder).
+/// The avatar kind the tensors describe: two log-scale columns are SurFhead surfels, with Jacobian blending when
+/// the blend weights are present.
+fn kind_of(tensors: &BTreeMap<String, HostTensor>) -> Result<AvatarKind, String> {
+    let scales = tensors.get("gaussians/log_scales").ok_or("missing tensor `gaussians/log_scales`")?;
+    match scales.shape().get(1) {
+        Some(3) => Ok(AvatarKind::GaussianAvatars),
+        Some(2) => Ok(AvatarKind::Surfhead {
+            jacobian_blend: tensors.contains_key(&format!("gaussians/{BLEND_WEIGHTS_GROUP}")),
+        }),
+        _ => Err(format!("`gaussians/log_scales` has shape {:?}: neither 3 scales nor 2", scales.shape())),
+    }
+}
+
 fn sh_degree_of(cols: usize) -> Result<u32, String> {
     if cols == 1 {
         return Ok(0);

@@ -1,4 +1,6 @@
-//! The GaussianAvatars-style avatar: 3D Gaussians bound to the triangles of the head mesh, and how they are trained.
+//! The bound avatar: 3D Gaussians (GaussianAvatars) or 2D surfels (SurFhead, [`surfhead`], [`jacobian`],
+//! [`surface`]) bound to the triangles of the head mesh, and how they are trained; [`kind`] says which one a run
+//! trains and [`posed`] renders either.
 //!
 //! [`binding`] computes per-face frames on the posed mesh and maps local Gaussians to world space (docs/avatar.md
 //! §3); [`model`] holds the bound Gaussians and the per-timestep head parameters; [`train`] is the GaussianAvatars
@@ -15,14 +17,20 @@ pub mod evaluate;
 pub mod export;
 pub mod import;
 pub mod jacobian;
+pub mod kind;
 pub mod model;
 pub mod optim;
 pub mod plot;
+pub mod posed;
 pub mod schedule;
 pub mod subject;
+pub mod surface;
+pub mod surfhead;
 pub mod terms;
 pub mod train;
 
 pub use config::FitConfig;
+pub use kind::AvatarKind;
 pub use model::Avatar;
+pub use posed::Posed;
 pub use train::{Trainer, View};

@@ -12,7 +12,10 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
 use super::binding::{face_frames, world_pose, FaceFrames};
+use super::kind::AvatarKind;
 use super::optim::ParamGroup;
+use super::posed::Posed;
+use super::surfhead::{canonical_vertices, LocalSurfels, SurfheadRig, INITIAL_BLEND_LOGITS, INITIAL_QUATERNION};
 use crate::head::{FlameParams, HeadModel, HeadParams};
 use crate::splat::Gaussians;
 
@@ -30,10 +33,15 @@ pub mod group {
     pub const SH_DC: usize = 4;
     /// Higher SH coefficients, coefficient-major [N,(K−1)·3].
     pub const SH_REST: usize = 5;
+    /// SurFhead with Jacobian blending only: blend-weight logits over the bound face and its neighbours \[N,4\].
+    pub const BLEND_WEIGHTS: usize = 6;
 }
 
-/// Names of the Gaussian groups, in index order (also their checkpoint names).
+/// Names of the Gaussian groups every avatar has, in index order (also their checkpoint names).
 pub const GAUSSIAN_GROUPS: [&str; 6] = ["means", "rotations", "log_scales", "opacity", "sh_dc", "sh_rest"];
+
+/// Name of the SurFhead blend-weight group.
+pub const BLEND_WEIGHTS_GROUP: &str = "blend_weights";
 
 /// Indices of the per-timestep head groups.
 pub mod head_group {
@@ -83,6 +91,9 @@ pub struct Avatar {
     /// Maximum SH degree the coefficients hold.
     pub sh_degree: u32,
     faces_flat: Tensor<1, Int>,
+    kind: AvatarKind,
+    /// SurFhead's blend faces (`None` for GaussianAvatars).
+    rig: Option<SurfheadRig>,
 }
 
 /// Why an avatar cannot be initialised.
@@ -97,9 +108,22 @@ pub enum AvatarError {
 }
 
 impl Avatar {
-    /// GA's initialisation: one Gaussian per face at its centroid with the face's scale and frame, opacity 0.1,
-    /// SH DC uniform(0,1)/255, higher SH zero. `per_timestep[t]` are the tracked parameters of timestep t.
+    /// A GaussianAvatars avatar, see [`Avatar::with_kind`].
     pub fn new(
+        head: HeadModel,
+        per_timestep: &[FlameParams],
+        sh_degree: u32,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<Self, AvatarError> {
+        Self::with_kind(AvatarKind::GaussianAvatars, head, per_timestep, sh_degree, rng)
+    }
+
+    /// GA's initialisation: one primitive per face at its centroid with the face's scale and frame, opacity 0.1,
+    /// SH DC uniform(0,1)/255, higher SH zero. `per_timestep[t]` are the tracked parameters of timestep t. SurFhead
+    /// surfels start as disks in their face's plane (two log scales 0) and, with Jacobian blending, with the
+    /// blend weights of [`INITIAL_BLEND_LOGITS`].
+    pub fn with_kind(
+        kind: AvatarKind,
         head: HeadModel,
         per_timestep: &[FlameParams],
         sh_degree: u32,
@@ -117,16 +141,25 @@ impl Avatar {
         };
         let dc: Vec<f32> = (0..faces * 3).map(|_| rng.random::<f32>() / 255.0).collect();
         let rest_cols = (sh_coeffs(sh_degree) - 1) * 3;
+        let quat = if kind.is_surfhead() { INITIAL_QUATERNION } else { [1.0, 0.0, 0.0, 0.0] };
         let values = [
             Tensor::<2>::zeros([faces, 3], &device),
-            table([1.0, 0.0, 0.0, 0.0].repeat(faces), 4),
-            Tensor::<2>::zeros([faces, 3], &device),
+            table(quat.repeat(faces), 4),
+            Tensor::<2>::zeros([faces, kind.scale_dims()], &device),
             Tensor::<2>::full([faces, 1], initial_logit_opacity(), &device),
             table(dc, 3),
             // Degree 0 has no higher bases; a one-column placeholder keeps every group two-dimensional and non-empty.
             Tensor::<2>::zeros([faces, rest_cols.max(1)], &device),
         ];
-        let gaussians = GAUSSIAN_GROUPS.iter().zip(values).map(|(n, v)| ParamGroup::new(*n, v)).collect();
+        let mut gaussians: Vec<ParamGroup> =
+            GAUSSIAN_GROUPS.iter().zip(values).map(|(n, v)| ParamGroup::new(*n, v)).collect();
+        if let AvatarKind::Surfhead { jacobian_blend: true } = kind {
+            gaussians.push(ParamGroup::new(BLEND_WEIGHTS_GROUP, table(INITIAL_BLEND_LOGITS.repeat(faces), 4)));
+        }
+        let rig = match kind {
+            AvatarKind::Surfhead { jacobian_blend } => Some(SurfheadRig::new(&head, &binding, jacobian_blend)),
+            AvatarKind::GaussianAvatars => None,
+        };
         let all = head.params_from_flame(&per_timestep.iter().collect::<Vec<_>>())?;
         let first = head.params_from_flame(&[&per_timestep[0]])?;
         let head_values = [all.expr, all.rotation, all.neck_pose, all.jaw_pose, all.eyes_pose, all.translation];
@@ -143,7 +176,14 @@ impl Avatar {
             static_offset: first.static_offset,
             sh_degree,
             faces_flat,
+            kind,
+            rig,
         })
+    }
+
+    /// Which avatar this is.
+    pub fn kind(&self) -> AvatarKind {
+        self.kind
     }
 
     /// Number of Gaussians.
@@ -169,6 +209,9 @@ impl Avatar {
     /// Replaces the binding (after densification or a checkpoint load).
     pub fn set_binding(&mut self, binding: Vec<u32>) {
         self.binding_tensor = binding_to_tensor(&binding, self.head.device());
+        if let Some(rig) = self.rig.as_mut().filter(|r| r.blends()) {
+            rig.set_binding(&binding, self.head.device());
+        }
         self.binding = binding;
     }
 
@@ -208,21 +251,43 @@ impl Avatar {
         face_frames(map(vertices), self.faces_flat.clone())
     }
 
-    /// Renderer Gaussians at `timestep` from group values, and the face frames used.
-    pub fn pose(&self, gaussians: &[Tensor<2>], head: &[Tensor<2>], timestep: usize) -> (Gaussians, FaceFrames) {
+    /// The avatar posed at `timestep` from group values (plain or autodiff leaves), and the face scale k_f \[F\]
+    /// its world scales were made with (densification compares against it).
+    pub fn pose(&self, gaussians: &[Tensor<2>], head: &[Tensor<2>], timestep: usize) -> (Posed, Tensor<1>) {
         self.pose_mapped(gaussians, head, timestep, &|v| v)
     }
 
-    /// [`Avatar::pose`] with the head-model vertices moved by `map` first (the Gaussians follow their triangles),
-    /// e.g. the adaptive spatial alignment's similarity.
+    /// [`Avatar::pose`] with the head-model vertices moved by `map` first (the primitives follow their
+    /// triangles), e.g. the adaptive spatial alignment's similarity.
     pub fn pose_mapped(
         &self,
         gaussians: &[Tensor<2>],
         head: &[Tensor<2>],
         timestep: usize,
         map: VertexMap,
-    ) -> (Gaussians, FaceFrames) {
-        let frames = self.frames_mapped(head, timestep, map);
+    ) -> (Posed, Tensor<1>) {
+        let params = self.head_params_at(head, timestep);
+        let vertices = map(self.head.forward_single(&params));
+        let n = self.len();
+        let k = sh_coeffs(self.sh_degree);
+        let dc: Tensor<3> = gaussians[group::SH_DC].clone().reshape([n, 1, 3]);
+        let sh =
+            if k > 1 { Tensor::cat(vec![dc, gaussians[group::SH_REST].clone().reshape([n, k - 1, 3])], 1) } else { dc };
+        let logit_opacities = gaussians[group::OPACITY].clone().reshape([n]);
+        if let Some(rig) = &self.rig {
+            let local = LocalSurfels {
+                means: gaussians[group::MEANS].clone(),
+                quats: gaussians[group::ROTATIONS].clone(),
+                log_scales: gaussians[group::LOG_SCALES].clone(),
+                logit_opacities,
+                sh,
+                blend_logits: gaussians.get(group::BLEND_WEIGHTS).cloned(),
+            };
+            let canonical = canonical_vertices(&self.head, &params);
+            let posed = rig.pose(local, canonical, vertices, self.faces_flat.clone(), self.binding_tensor.clone());
+            return (Posed::Surfels(posed.surfels), posed.face_scale);
+        }
+        let frames = face_frames(vertices, self.faces_flat.clone());
         let pose = world_pose(
             &frames,
             self.binding_tensor.clone(),
@@ -230,23 +295,12 @@ impl Avatar {
             gaussians[group::ROTATIONS].clone(),
             gaussians[group::LOG_SCALES].clone(),
         );
-        let n = self.len();
-        let k = sh_coeffs(self.sh_degree);
-        let dc: Tensor<3> = gaussians[group::SH_DC].clone().reshape([n, 1, 3]);
-        let sh =
-            if k > 1 { Tensor::cat(vec![dc, gaussians[group::SH_REST].clone().reshape([n, k - 1, 3])], 1) } else { dc };
-        let g = Gaussians {
-            means: pose.means,
-            quats: pose.quats,
-            log_scales: pose.log_scales,
-            logit_opacities: gaussians[group::OPACITY].clone().reshape([n]),
-            sh,
-        };
-        (g, frames)
+        let g = Gaussians { means: pose.means, quats: pose.quats, log_scales: pose.log_scales, logit_opacities, sh };
+        (Posed::Gaussians(g), frames.scale)
     }
 
-    /// Renderer Gaussians at `timestep` from the current values (no autodiff).
-    pub fn pose_current(&self, timestep: usize) -> Gaussians {
+    /// The avatar posed at `timestep` from the current values (no autodiff).
+    pub fn pose_current(&self, timestep: usize) -> Posed {
         self.pose(&self.gaussian_values(), &self.head_values(), timestep).0
     }
 }

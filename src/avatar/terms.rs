@@ -15,7 +15,8 @@ use burn::prelude::*;
 use super::config::LossTermSpec;
 use super::model::VertexMap;
 use super::optim::ParamGroup;
-use crate::splat::{render, Camera, Gaussians, RenderOptions, RenderOutput};
+use super::posed::Posed;
+use crate::splat::{Camera, RenderOptions, RenderOutput};
 
 /// What a loss term can see during one iteration.
 pub struct StepContext<'a> {
@@ -23,8 +24,8 @@ pub struct StepContext<'a> {
     pub step: u64,
     /// Timestep of this iteration's training view.
     pub timestep: usize,
-    /// The posed Gaussians of `timestep`, in the autodiff graph.
-    pub gaussians: &'a Gaussians,
+    /// The avatar posed at `timestep` (Gaussians or surfels), in the autodiff graph.
+    pub posed: &'a Posed,
     /// This iteration's camera.
     pub camera: &'a Camera,
     /// This iteration's render.
@@ -36,9 +37,9 @@ pub struct StepContext<'a> {
     /// Renderer options (active SH degree included).
     pub options: &'a RenderOptions,
     /// Poses the avatar at another timestep, in the same graph.
-    pub pose: &'a dyn Fn(usize) -> Gaussians,
+    pub pose: &'a dyn Fn(usize) -> Posed,
     /// Poses the avatar at a timestep with its head-model vertices moved by a map first, in the same graph.
-    pub pose_mapped: &'a dyn Fn(usize, VertexMap) -> Gaussians,
+    pub pose_mapped: &'a dyn Fn(usize, VertexMap) -> Posed,
     /// This iteration's head-model parameter groups (autodiff leaves when the head is fine-tuned), in the order of
     /// `avatar::model::head_group`, each \[timesteps, k\].
     pub head: &'a [Tensor<2>],
@@ -47,16 +48,15 @@ pub struct StepContext<'a> {
 impl StepContext<'_> {
     /// Renders the avatar at `timestep` (this iteration's Gaussians when it is the current one) from `camera`.
     pub fn render_view(&self, timestep: usize, camera: &Camera) -> RenderOutput {
-        let gaussians = if timestep == self.timestep { self.gaussians.clone() } else { (self.pose)(timestep) };
-        render(&gaussians, camera, self.background.clone(), self.options, None)
+        let posed = if timestep == self.timestep { self.posed.clone() } else { (self.pose)(timestep) };
+        posed.render(camera, self.background.clone(), self.options, None)
     }
 }
 
 impl StepContext<'_> {
     /// Renders the avatar at `timestep` with its vertices moved by `map`, from `camera`.
     pub fn render_view_mapped(&self, timestep: usize, camera: &Camera, map: VertexMap) -> RenderOutput {
-        let gaussians = (self.pose_mapped)(timestep, map);
-        render(&gaussians, camera, self.background.clone(), self.options, None)
+        (self.pose_mapped)(timestep, map).render(camera, self.background.clone(), self.options, None)
     }
 }
 

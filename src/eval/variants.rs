@@ -13,18 +13,18 @@ use glam::Vec3;
 
 use super::scores::Rgb;
 use crate::avatar::import::read_avatar;
-use crate::avatar::{Avatar, FitConfig};
+use crate::avatar::{Avatar, FitConfig, Posed};
 use crate::error::input_error;
 use crate::head::HeadModel;
 use crate::pipeline::run_avatar::{OpenRun, Variant as RunVariant};
-use crate::splat::{render, Camera, Gaussians, RenderOptions};
+use crate::splat::{Camera, RenderOptions};
 
 /// A renderable avatar.
 pub enum Model {
     /// Bound to the head model: posed per timestep.
     Bound(Box<Avatar>),
-    /// A fixed cloud (a PLY): the same Gaussians at every timestep.
-    Fixed(Box<Gaussians>),
+    /// A fixed cloud (a 3DGS or 2DGS PLY): the same primitives at every timestep.
+    Fixed(Box<Posed>),
 }
 
 /// One avatar under evaluation.
@@ -42,8 +42,8 @@ pub struct Variant {
 }
 
 impl Variant {
-    /// The Gaussians at `timestep`.
-    pub fn gaussians(&self, timestep: usize) -> Gaussians {
+    /// The primitives at `timestep`.
+    pub fn posed(&self, timestep: usize) -> Posed {
         match &self.model {
             Model::Bound(avatar) => avatar.pose_current(timestep.min(avatar.num_timesteps() - 1)),
             Model::Fixed(g) => (**g).clone(),
@@ -52,15 +52,14 @@ impl Variant {
 
     /// Renders `camera` at `timestep` over `background`, clamped to \[0, 1\].
     pub fn render(&self, camera: &Camera, timestep: usize, background: &Tensor<1>) -> Rgb {
-        let rgb = render(&self.gaussians(timestep), camera, background.clone(), &self.options, None).rgb;
+        let rgb = self.posed(timestep).render(camera, background.clone(), &self.options, None).rgb;
         let [h, w, _] = rgb.dims();
         Rgb { data: rgb.try_into_vec_as::<f32>().expect("f32 image"), height: h, width: w }.clamped()
     }
 
     /// Mean position of the Gaussians at `timestep` (the centre orbit cameras look at).
     pub fn centre(&self, timestep: usize) -> Vec3 {
-        let v = self.gaussians(timestep).means.mean_dim(0).try_into_vec_as::<f32>().expect("f32");
-        Vec3::new(v[0], v[1], v[2])
+        self.posed(timestep).centre()
     }
 }
 
@@ -85,12 +84,13 @@ pub fn load_run(run: &Path, data: Option<&Path>, device: &Device) -> anyhow::Res
     let mut variants = Vec::new();
     if open.has_separate_baseline() {
         let (path, a) = avatar(RunVariant::Baseline)?;
-        variants.push(bound("baseline", "GaussianAvatars (baseline)", path, a, options));
+        let label = format!("{} (baseline)", a.kind().label());
+        variants.push(bound("baseline", &label, path, a, options));
         let (path, a) = avatar(RunVariant::Final)?;
         variants.push(bound("avatarback", "AvatarBack", path, a, options));
     } else {
-        let label = if open.is_avatarback() { "AvatarBack" } else { "GaussianAvatars" };
         let (path, a) = avatar(RunVariant::Final)?;
+        let label = if open.is_avatarback() { "AvatarBack" } else { a.kind().label() };
         variants.push(bound("avatar", label, path, a, options));
     }
     let data = data.map_or_else(|| open.data_dir.clone(), Path::to_path_buf);
@@ -113,18 +113,18 @@ pub fn load_external(path: &Path, head: HeadModel) -> anyhow::Result<Variant> {
     Ok(bound("external", &label, dir.join("point_cloud.ply"), avatar, options))
 }
 
-/// A 3DGS PLY as a fixed avatar (rendered with all the SH bands it stores).
+/// A 3DGS or 2DGS PLY as a fixed avatar (rendered with all the SH bands it stores).
 pub fn load_ply(path: &Path, device: &Device) -> anyhow::Result<Variant> {
-    let cloud = crate::splat::ply::read_ply(path)?;
-    if cloud.is_empty() {
+    let (posed, sh_degree) = crate::avatar::posed::read_posed_ply(path, device)?;
+    if posed.is_empty() {
         return Err(input_error(path, "the PLY has no Gaussians"));
     }
-    let options = RenderOptions { sh_degree: cloud.sh_degree, ..RenderOptions::default() };
+    let options = RenderOptions { sh_degree, ..RenderOptions::default() };
     Ok(Variant {
         key: "ply".into(),
         label: path.file_name().map_or_else(|| "PLY".into(), |n| n.to_string_lossy().into_owned()),
         source: path.to_path_buf(),
-        model: Model::Fixed(Box::new(cloud.to_gaussians(device))),
+        model: Model::Fixed(Box::new(posed)),
         options,
     })
 }

@@ -10,10 +10,12 @@ use std::path::Path;
 use super::resize_sh;
 use crate::animate::frame::{avatar_frames, pose_avatar, MotionFrame};
 use crate::avatar::model::sh_coeffs;
-use crate::avatar::Avatar;
+use crate::avatar::{Avatar, Posed};
 use crate::data::npy::{read_npz, Npz};
 use crate::error::input_error;
-use crate::splat::ply::GaussianCloud;
+use crate::splat::ply::{write_ply, GaussianCloud};
+use crate::splat::surfel::ply::write_surfel_ply;
+use crate::splat::surfel::SurfelCloud;
 
 /// The non-rigid part of one frame read from a parameter file.
 #[derive(Debug, Clone, PartialEq)]
@@ -90,12 +92,48 @@ pub fn export_frame(
     Ok(expression.map_or_else(|| frame.clone(), |e| e.apply(&frame)))
 }
 
-/// The avatar posed by `frame` as a world-space INRIA 3DGS cloud (no binding), SH padded or truncated to
-/// `sh_degree`: at degree 3 a vertex is the full 62 floats, 248 bytes.
-pub fn posed_cloud(avatar: &Avatar, frame: &MotionFrame, sh_degree: u32) -> GaussianCloud {
-    let mut cloud = GaussianCloud::from_gaussians(&pose_avatar(avatar, frame));
-    let from = cloud.sh_coeffs();
-    cloud.sh = resize_sh(&cloud.sh, cloud.len(), from, sh_coeffs(sh_degree));
-    cloud.sh_degree = sh_degree;
-    cloud
+/// A posed avatar as a world-space cloud (no binding), SH padded or truncated to the export's degree.
+#[derive(Debug, Clone)]
+pub enum PosedCloud {
+    /// INRIA 3DGS layout: at degree 3 a vertex is the full 62 floats, 248 bytes.
+    Gaussians(GaussianCloud),
+    /// 2DGS layout (two scales), each surfel's Jacobian folded into its rotation and scales.
+    Surfels(SurfelCloud),
+}
+
+impl PosedCloud {
+    /// Writes the cloud as a binary PLY in its layout, atomically.
+    pub fn write(&self, path: &Path) -> anyhow::Result<()> {
+        match self {
+            PosedCloud::Gaussians(c) => write_ply(path, c),
+            PosedCloud::Surfels(c) => write_surfel_ply(path, c, None),
+        }
+    }
+
+    /// As 3D Gaussians, for 3DGS viewers: surfels become flat Gaussians (third scale a tenth of the smaller one).
+    pub fn into_gaussian_cloud(self) -> GaussianCloud {
+        match self {
+            PosedCloud::Gaussians(c) => c,
+            PosedCloud::Surfels(c) => c.to_flat_gaussians(0.1),
+        }
+    }
+}
+
+/// The avatar posed by `frame` as a world-space cloud, SH padded or truncated to `sh_degree`.
+pub fn posed_cloud(avatar: &Avatar, frame: &MotionFrame, sh_degree: u32) -> PosedCloud {
+    let to = sh_coeffs(sh_degree);
+    match pose_avatar(avatar, frame) {
+        Posed::Gaussians(g) => {
+            let mut cloud = GaussianCloud::from_gaussians(&g);
+            cloud.sh = resize_sh(&cloud.sh, cloud.len(), cloud.sh_coeffs(), to);
+            cloud.sh_degree = sh_degree;
+            PosedCloud::Gaussians(cloud)
+        }
+        Posed::Surfels(s) => {
+            let mut cloud = SurfelCloud::from_surfels(&s).baked();
+            cloud.sh = resize_sh(&cloud.sh, cloud.len(), cloud.sh_coeffs(), to);
+            cloud.sh_degree = sh_degree;
+            PosedCloud::Surfels(cloud)
+        }
+    }
 }

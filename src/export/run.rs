@@ -14,7 +14,6 @@ use crate::animate::frame::posed_vertices;
 use crate::error::input_error;
 use crate::head::vertices_to_host;
 use crate::pipeline::run_avatar::{OpenRun, Variant};
-use crate::splat::ply::write_ply;
 
 /// The export formats.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
@@ -65,6 +64,13 @@ pub fn export(opts: &ExportOptions) -> anyhow::Result<PathBuf> {
     let run = OpenRun::open(&opts.run)?;
     let head = run.head(&opts.device)?;
     let avatar = run.load_avatar(opts.variant, head)?;
+    if opts.format == ExportFormat::GaussianAvatars && avatar.kind().is_surfhead() {
+        return Err(input_error(
+            "--format",
+            "gaussian-avatars holds 3D Gaussians; this run's avatar is SurFhead surfels: export `ply` (2DGS layout) \
+             or `mesh`, or read the run's avatar.safetensors",
+        ));
+    }
     let expression = opts.expression.as_deref().map(|p| read_expression(p, avatar.head.n_expr())).transpose()?;
     let frame = export_frame(&avatar, opts.timestep.unwrap_or(0), expression.as_ref())?;
     match opts.format {
@@ -77,7 +83,7 @@ pub fn export(opts: &ExportOptions) -> anyhow::Result<PathBuf> {
         ExportFormat::Ply => {
             let path = file_in(&opts.out, "point_cloud.ply")?;
             let cloud = posed_cloud(&avatar, &frame, opts.sh_degree.unwrap_or(avatar.sh_degree));
-            write_ply(&path, &cloud)?;
+            cloud.write(&path)?;
             Ok(path)
         }
         ExportFormat::Mesh => {

@@ -1,5 +1,6 @@
 //! The final outputs of a fit: scores of every split (back views read only now, after all training), the PLY,
-//! the bound avatar, the turntable with its contact sheet and the training curve.
+//! the bound avatar, the turntable with its contact sheet (and, for SurFhead, the rendered normals' sheet
+//! `normals.png`) and the training curve.
 
 use std::path::Path;
 
@@ -7,7 +8,7 @@ use burn::prelude::*;
 
 use super::resources::TrainingHistory;
 use crate::avatar::config::FitConfig;
-use crate::avatar::evaluate::{evaluate_views, score_views, turntable, SplitScores};
+use crate::avatar::evaluate::{evaluate_views, normal_turntable, score_views, turntable, SplitScores};
 use crate::avatar::export::{faces_covered, write_avatar, write_point_cloud};
 use crate::avatar::model::Avatar;
 use crate::avatar::plot::{contact_sheet, training_curve};
@@ -79,6 +80,9 @@ pub fn export_outputs(
     }
     let images: Vec<image::RgbImage> = frames.into_iter().map(|(_, i)| i).collect();
     write_png(&run_dir.join("turntable.png"), &contact_sheet(&images, 6))?;
+    if let Some(normals) = normal_turntable(avatar, timestep, &config.eval, &opts) {
+        write_png(&run_dir.join("normals.png"), &contact_sheet(&normals, 6))?;
+    }
     if let Some(h) = history {
         write_png(&run_dir.join("training_curve.png"), &training_curve(&h.curve, &h.evals, h.iterations))?;
     }

@@ -1,5 +1,5 @@
-//! The `reconstruct` stage: the GaussianAvatars baseline trained on the frontal views, through the shared
-//! training loop of [`super::training`].
+//! The `reconstruct` stage: the baseline avatar (GaussianAvatars or SurFhead, as `[avatar]` says) trained on the
+//! frontal views, through the shared training loop of [`super::training`].
 
 use super::stage::{Stage, StageContext, StageOutcome};
 use super::terms::build_terms;
@@ -43,10 +43,19 @@ pub fn new_trainer(ctx: &StageContext) -> anyhow::Result<Trainer> {
     let mut rng = Trainer::seeded_rng(cfg.seed);
     let avatar = match &ctx.resources.avatar {
         Some(a) => a.clone(),
-        None => Avatar::new(subject.head.clone(), &subject.flame, cfg.train.sh_degree, &mut rng).map_err(|e| {
-            anyhow::anyhow!("cannot initialise the avatar: {e} (datasets tracked with FLAME need --head-model)")
-        })?,
+        None => {
+            Avatar::with_kind(cfg.avatar.kind(), subject.head.clone(), &subject.flame, cfg.train.sh_degree, &mut rng)
+                .map_err(|e| {
+                    anyhow::anyhow!("cannot initialise the avatar: {e} (datasets tracked with FLAME need --head-model)")
+                })?
+        }
     };
+    if avatar.kind() != cfg.avatar.kind() {
+        return Err(crate::error::input_error(
+            "--init-from",
+            format!("holds a {} avatar but the config trains {}", avatar.kind().label(), cfg.avatar.kind().label()),
+        ));
+    }
     let terms = build_terms(&cfg.extra_losses, &ctx.resources)
         .map_err(|e| crate::error::input_error("config", e.to_string()))?;
     let recipe = crate::avatar::train::Recipe { train: &cfg.train, render: &cfg.render };

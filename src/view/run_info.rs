@@ -13,8 +13,9 @@ use crate::pipeline::run_avatar::{OpenRun, Variant};
 /// The toggle's label of `variant` in `run`.
 pub fn variant_label(run: &OpenRun, variant: Variant) -> &'static str {
     match variant {
-        Variant::Baseline => "GaussianAvatars",
+        Variant::Baseline => run.config.avatar.kind().label(),
         Variant::Final if run.is_avatarback() => "AvatarBack",
+        Variant::Final if run.config.avatar.kind().is_surfhead() => "SurFhead (final)",
         Variant::Final => "GaussianAvatars (final)",
     }
 }

@@ -110,7 +110,7 @@ impl SplatSource {
         let avatar = self.avatar(variant).ok_or(SplatRequestError::NoVariant(variant))?;
         let n = avatar.num_timesteps();
         let frame = export_frame(avatar, t, None).map_err(|_| SplatRequestError::Timestep { t, n })?;
-        let bytes: Arc<[u8]> = encode(&posed_cloud(avatar, &frame, 0)).into();
+        let bytes: Arc<[u8]> = encode(&posed_cloud(avatar, &frame, 0).into_gaussian_cloud()).into();
         self.remember((variant as u8, t), bytes.clone());
         Ok(bytes)
     }

@@ -28,7 +28,7 @@ use super::matrix3::{adjugate3, column, det3, diagonal, dot, frobenius_sq, from_
 use crate::avatar::binding::{cross, normalize};
 
 /// Newton steps; measured: 5 reach the f32 floor up to condition number 1e5 (see the tests), 7 leave margin.
-pub const NEWTON_STEPS: usize = 7;
+pub const NEWTON_STEPS: usize = 5;
 
 /// Normalised squarings of adj H for the det J < 0 case (σ₃/σ₂ raised to the power 2^SQUARINGS).
 pub const SQUARINGS: usize = 10;

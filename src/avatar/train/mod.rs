@@ -25,7 +25,7 @@ use super::config::{RenderSection, TrainConfig};
 use super::model::Avatar;
 use super::schedule::sh_degree_at;
 use super::terms::LossTerm;
-use crate::splat::{render, Camera, Gaussians, RenderOptions};
+use crate::splat::{Camera, RenderOptions};
 use refine::Stats;
 
 pub use report::{image_psnr, CurvePoint, EvalPoint, StepReport};
@@ -226,7 +226,7 @@ impl Trainer {
 
     /// Renders the current avatar (no autodiff) for `view`.
     pub fn render_view(&self, view: &View) -> Tensor<3> {
-        let g: Gaussians = self.avatar.pose_current(view.timestep);
-        render(&g, &view.camera, self.background.clone(), &self.render_options(), None).rgb
+        let posed = self.avatar.pose_current(view.timestep);
+        posed.render(&view.camera, self.background.clone(), &self.render_options(), None).rgb
     }
 }

@@ -52,6 +52,7 @@ impl Trainer {
             local_means: &means,
             local_quats: &quats,
             local_log_scales: &scales,
+            scale_dims: self.avatar.kind().scale_dims(),
             logit_opacity: &opacity,
             face_scale: &k,
             binding: &binding,
@@ -113,8 +114,9 @@ fn apply_plan(group: &mut ParamGroup, plan: &DensifyPlan, index: usize, device: 
         group::LOG_SCALES => Some(&plan.log_scale_overrides),
         _ => None,
     };
+    // Means have 3 columns; log scales 3 (Gaussians) or 2 (surfels), the overrides' leading entries.
     for &(row, vals) in overrides.into_iter().flatten() {
-        nv[row * cols..row * cols + 3].copy_from_slice(&vals);
+        nv[row * cols..row * cols + cols].copy_from_slice(&vals[..cols]);
     }
     let t = |d: Vec<f32>| Tensor::<2>::from_data(TensorData::new(d, [rows, cols]), device);
     group.value = t(nv);

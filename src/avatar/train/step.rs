@@ -10,9 +10,10 @@ use super::report::{image_psnr, CurvePoint, StepReport};
 use super::Trainer;
 use crate::avatar::model::{group, VertexMap};
 use crate::avatar::schedule::{expon_lr, sh_degree_at};
+use crate::avatar::surface::geometry_loss;
 use crate::avatar::terms::StepContext;
 use crate::metrics::{dssim_loss, l1_loss};
-use crate::splat::{render, RenderOptions};
+use crate::splat::RenderOptions;
 
 /// The autodiff leaves of one iteration.
 struct Leaves {
@@ -34,10 +35,12 @@ impl Trainer {
         let view = self.views[view_index].clone();
         let leaves = self.leaves();
 
-        let (gaussians, frames) = self.avatar.pose(&leaves.gaussians, &leaves.head, view.timestep);
-        let probe = Tensor::<1>::zeros([gaussians.len()], &device).autodiff().require_grad();
+        let (posed, face_scale) = self.avatar.pose(&leaves.gaussians, &leaves.head, view.timestep);
+        let probe = Tensor::<1>::zeros([posed.len()], &device).autodiff().require_grad();
         let background = self.background.clone().autodiff();
-        let out = render(&gaussians, &view.camera, background.clone(), &opts, Some(probe.clone()));
+        let distortion = cfg.surfel.distortion;
+        let (out, surface) =
+            posed.render_surface(&view.camera, background.clone(), &opts, distortion, Some(probe.clone()));
         let target = view.image.clone().autodiff();
 
         let lambda = cfg.lambda_dssim;
@@ -46,13 +49,16 @@ impl Trainer {
         let radii = out.radii.clone().inner();
         let visible = radii.clone().greater_elem(0.0).float();
         let mut loss = photometric + self.regularisers(&leaves.gaussians, visible.clone().autodiff());
+        if let Some(geometry) = surface.as_ref().and_then(|s| geometry_loss(s, &view.camera, &cfg.surfel, it)) {
+            loss = loss + geometry;
+        }
         let avatar = &self.avatar;
         let pose = |t: usize| avatar.pose(&leaves.gaussians, &leaves.head, t).0;
         let pose_mapped = |t: usize, map: VertexMap| avatar.pose_mapped(&leaves.gaussians, &leaves.head, t, map).0;
         let ctx = StepContext {
             step: it,
             timestep: view.timestep,
-            gaussians: &gaussians,
+            posed: &posed,
             camera: &view.camera,
             render: &out,
             target: &target,
@@ -74,7 +80,7 @@ impl Trainer {
 
         let (densified, opacity_replaced) = if it < cfg.densify_until_iter {
             self.accumulate_statistics(probe.grad(&grads), visible, radii);
-            self.density_control(it, frames.scale.clone().inner())
+            self.density_control(it, face_scale.inner())
         } else {
             (None, false)
         };
@@ -191,6 +197,7 @@ impl Trainer {
             "opacity" => c.opacity_lr,
             "sh_dc" => c.feature_lr,
             "sh_rest" => c.feature_lr / 20.0,
+            "blend_weights" => c.surfel.blend_weight_lr,
             "expr" => c.head_expr_lr,
             "rotation" | "neck_pose" | "jaw_pose" | "eyes_pose" => c.head_pose_lr,
             "translation" => c.head_translation_lr,

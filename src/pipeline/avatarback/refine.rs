@@ -38,6 +38,9 @@ pub fn refine_recipe(train: &TrainConfig, cfg: &RefineConfig) -> TrainConfig {
     t.densify_until_iter = 0;
     t.opacity_reset_interval = u64::MAX / 2;
     t.finetune_head = true;
+    // The baseline has been through SurFhead's geometry-loss warm-up, so refinement keeps them on throughout.
+    t.surfel.normal_from_iter = 0;
+    t.surfel.dist_from_iter = 0;
     t
 }
 

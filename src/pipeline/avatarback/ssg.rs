@@ -17,7 +17,6 @@ use crate::pipeline::artifacts::InvertedGenerator;
 use crate::pipeline::stage::{is_done, mark_done, stage_dir, Stage, StageContext, StageOutcome};
 use crate::prior::camera::orbit_label;
 use crate::prior::Generator;
-use crate::splat::render;
 use crate::ssg::invert::outputs::write_inversion;
 use crate::ssg::invert::views::{view_from_camera, Orbit};
 use crate::ssg::invert::{invert, InversionStep, InversionView};
@@ -82,11 +81,11 @@ fn avatar_views(ctx: &StageContext, avatar: &Avatar, g: &Generator, t0: usize) -
     let (pivot, radius) = (glam::Vec3::from(g.settings.avg_camera_pivot), g.settings.avg_camera_radius);
     let background = Tensor::<1>::ones([3], avatar.head.device());
     let opts = crate::pipeline::outputs::final_render_options(ctx.config);
-    let gaussians = avatar.pose_current(t0);
+    let posed = avatar.pose_current(t0);
     for &az in &cfg.ssg.hybrid_azimuths {
         let label = orbit_label(az.to_radians(), cfg.ssg.hybrid_elevation.to_radians(), pivot, radius);
         let Some(camera) = label_camera(avatar, &cfg.frame, t0, &label, res as u32) else { continue };
-        let rgb = render(&gaussians, &camera, background.clone(), &opts, None).rgb;
+        let rgb = posed.render(&camera, background.clone(), &opts, None).rgb;
         let name = format!("avatar {az}°");
         let mut view = view_from_camera(&name, &interleaved(&rgb), None, &camera, to_gen, orbit(g), res, [1.0; 3]);
         view.label = label;
