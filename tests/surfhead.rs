@@ -53,7 +53,7 @@ fn unblended_surfels_follow_their_triangles_affinely() {
     let params = posed_params(&head);
     let mut rng = Trainer::seeded_rng(1);
     let kind = AvatarKind::Surfhead { jacobian_blend: false };
-    let mut avatar = Avatar::with_kind(kind, head.clone(), &[params.clone()], 0, &mut rng).unwrap();
+    let mut avatar = Avatar::with_kind(kind, head.clone(), std::slice::from_ref(&params), 0, &mut rng).unwrap();
     let canonical =
         host(avatarback::avatar::surfhead::canonical_vertices(&head, &avatar.head_params_at(&avatar.head_values(), 0)));
     let posed = host(head.forward_single(&avatar.head_params_at(&avatar.head_values(), 0)));

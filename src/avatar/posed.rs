@@ -14,6 +14,8 @@ use crate::splat::{render, render_surfels, Camera, Gaussians, RenderOptions, Ren
 use crate::splat::{SurfelOutput, Surfels};
 
 /// An avatar posed at one timestep, in world space, ready for its renderer.
+// The variants differ by one tensor handle (the Jacobians); boxing either would only add an allocation per pose.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone)]
 pub enum Posed {
     /// 3D Gaussians (GaussianAvatars).

@@ -34,12 +34,19 @@ pub struct Metrics {
     /// Each back view's scores, in the order of `transforms_back.json` (azimuths in `capture.json`).
     #[serde(default)]
     pub back_per_view: Vec<ImageScores>,
-    /// Final number of Gaussians.
+    /// Final number of Gaussians (or surfels, see `primitives`).
     pub gaussians: usize,
+    /// What the avatar is made of: `gaussians` (GaussianAvatars) or `surfels` (SurFhead).
+    #[serde(default = "default_primitives")]
+    pub primitives: String,
     /// Faces with at least one Gaussian.
     pub faces_covered: usize,
     /// Faces of the head model.
     pub faces: usize,
+}
+
+fn default_primitives() -> String {
+    "gaussians".into()
 }
 
 /// Metrics, PLY, avatar, turntable and curve of the final avatar.
@@ -65,6 +72,7 @@ pub fn export_outputs(
         back: evaluate_views(avatar, &back, &background, &opts),
         back_per_view: score_views(avatar, &back, &background, &opts),
         gaussians: avatar.len(),
+        primitives: if avatar.kind().is_surfhead() { "surfels" } else { "gaussians" }.into(),
         faces_covered: faces_covered(avatar),
         faces: avatar.head.num_faces(),
     };

@@ -107,12 +107,13 @@ impl FitSummary {
                     s.map_or("n/a".to_string(), |s| format!("{:.2} dB / SSIM {:.4}", s.psnr, s.ssim))
                 };
                 format!(
-                    "done in {:.0} s: front val {}, test {}, back {}; {} gaussians -> {dir}/{{point_cloud.ply, metrics.json, turntable.png, training_curve.png}}",
+                    "done in {:.0} s: front val {}, test {}, back {}; {} {} -> {dir}/{{point_cloud.ply, metrics.json, turntable.png, training_curve.png}}",
                     self.seconds,
                     score(&m.val),
                     score(&m.test),
                     score(&m.back),
-                    m.gaussians
+                    m.gaussians,
+                    m.primitives
                 )
             }
         }

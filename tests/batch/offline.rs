@@ -151,6 +151,7 @@ fn metrics((val, test, back): (f64, f64, f64)) -> Metrics {
         back: scores(back),
         back_per_view: vec![],
         gaussians: 100,
+        primitives: "gaussians".into(),
         faces_covered: 10,
         faces: 20,
     }
