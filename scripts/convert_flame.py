@@ -37,10 +37,12 @@ import argparse
 import json
 import os
 import pickle
-import struct
 import sys
 
 import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.realpath(__file__)))  # checkpoint_io sits next to this script
+from checkpoint_io import array_entry, write_safetensors  # noqa: E402
 
 
 class _Stub:
@@ -66,10 +68,23 @@ def _stub_factory(module, name):
     return cls
 
 
+# What a FLAME pickle may reference besides chumpy/scipy classes (stubbed): numpy's array reconstruction and a few
+# builtins. Anything else (os.system, numpy.load, ...) is refused, so a crafted file cannot run code.
+_ALLOWED_NUMPY = {"_reconstruct", "ndarray", "dtype", "scalar", "_frombuffer"}
+_ALLOWED_BUILTINS = {"object", "set", "frozenset", "dict", "list", "tuple", "int", "float", "complex", "bool", "str",
+                     "bytes", "bytearray", "slice", "range"}
+
+
 class _Unpickler(pickle.Unpickler):
     def find_class(self, module, name):
         if module.startswith("chumpy") or module.startswith("scipy"):
             return _stub_factory(module, name)
+        root = module.split(".")[0]
+        allowed = (root == "numpy" and name in _ALLOWED_NUMPY) or (
+            root in ("builtins", "__builtin__", "copyreg", "copy_reg", "_codecs")
+            and (name in _ALLOWED_BUILTINS or name in ("_reconstructor", "encode")))
+        if not allowed:
+            raise pickle.UnpicklingError(f"refusing {module}.{name}: a FLAME pickle holds numpy arrays only")
         return super().find_class(module, name)
 
 
@@ -103,29 +118,14 @@ def _to_dense(obj, key):
         raise SystemExit(f"error: cannot read `{key}` from the pickle ({type(obj).__name__}): {exc}")
 
 
-def _write_safetensors(path, tensors, metadata):
-    header = {"__metadata__": metadata}
-    blobs = []
-    offset = 0
-    for name, arr in tensors.items():
-        arr = np.ascontiguousarray(arr)
-        dtype = {np.dtype("<f4"): "F32", np.dtype("<i4"): "I32"}[arr.dtype.newbyteorder("<")]
-        raw = arr.astype(arr.dtype.newbyteorder("<")).tobytes()
-        header[name] = {"dtype": dtype, "shape": list(arr.shape), "data_offsets": [offset, offset + len(raw)]}
-        blobs.append(raw)
-        offset += len(raw)
-    text = json.dumps(header, separators=(",", ":")).encode()
-    text += b" " * ((8 - len(text) % 8) % 8)
-    with open(path, "wb") as f:
-        f.write(struct.pack("<Q", len(text)))
-        f.write(text)
-        for raw in blobs:
-            f.write(raw)
-
-
 def convert(src, dst, lip_rings=None, n_shape=300):
-    with open(src, "rb") as f:
-        model = _Unpickler(f, encoding="latin1").load()
+    try:
+        with open(src, "rb") as f:
+            model = _Unpickler(f, encoding="latin1").load()
+    except OSError as e:
+        raise SystemExit(f"error: {src}: cannot read: {e.strerror}")
+    except (pickle.UnpicklingError, EOFError, AttributeError, ValueError) as e:
+        raise SystemExit(f"error: {src}: not a FLAME pickle: {e}")
     if not isinstance(model, dict):
         raise SystemExit(f"error: {src}: expected a dict of FLAME arrays, got {type(model).__name__}")
     missing = [k for k in ("v_template", "f", "shapedirs", "posedirs", "J_regressor", "weights") if k not in model]
@@ -174,7 +174,7 @@ def convert(src, dst, lip_rings=None, n_shape=300):
         "source": os.path.basename(src),
         "n_shape": str(min(n_shape, shapedirs.shape[2])),
     }
-    _write_safetensors(dst, tensors, meta)
+    write_safetensors(dst, [array_entry(name, np.ascontiguousarray(a)) for name, a in tensors.items()], meta)
     return tensors
 
 
@@ -185,7 +185,11 @@ def main(argv=None):
     p.add_argument("--lip-rings", help='JSON {"upper": [15], "lower": [15]} lip-ring vertex indices (adds teeth)')
     p.add_argument("--n-shape", type=int, default=300, help="identity components (the rest are expressions)")
     args = p.parse_args(argv)
-    t = convert(args.pickle, args.output, args.lip_rings, args.n_shape)
+    try:
+        t = convert(args.pickle, args.output, args.lip_rings, args.n_shape)
+    except SystemExit as e:  # bad input: one line naming the file, exit code 2 like the other converters
+        print(e, file=sys.stderr)
+        return 2
     v, f, k = t["v_template"].shape[0], t["f"].shape[0], t["shapedirs"].shape[2]
     print(f"wrote {args.output}: {v} vertices, {f} faces, {k} blendshapes")
 

@@ -27,158 +27,24 @@ source_sha256, source_key (the checkpoint entry converted).
 
 import argparse
 import collections
-import hashlib
-import json
 import os
-import pickle
-import struct
 import sys
 import zipfile
 
+sys.path.insert(0, os.path.dirname(os.path.realpath(__file__)))  # checkpoint_io sits next to this script
+from checkpoint_io import ConversionError, Tensor, read_zip_checkpoint, sha256_of, write_safetensors  # noqa: E402
+
 FORMAT = "avatarback-gcfsr-v1"
 
-# torch storage class name -> (safetensors dtype, bytes per element, struct code for byte swapping)
-STORAGE_TYPES = {
-    "FloatStorage": ("F32", 4, "f"),
-    "HalfStorage": ("F16", 2, "e"),
-    "BFloat16Storage": ("BF16", 2, "H"),
-    "DoubleStorage": ("F64", 8, "d"),
-}
-
-
-class ConversionError(Exception):
-    """A problem with the input file, reported as one line."""
-
-
-class StorageType:
-    """Stand-in for a torch.*Storage class: only its name (the dtype) matters."""
-
-    def __init__(self, name):
-        self.name = name
-        self.dtype, self.itemsize, self.code = STORAGE_TYPES[name]
-
-
-class Storage:
-    """The raw bytes of one storage, read from the archive."""
-
-    def __init__(self, stype, data):
-        self.stype = stype
-        self.data = data
-
-
-class Tensor:
-    """A strided view of a storage, as torch._utils._rebuild_tensor_v2 describes it."""
-
-    def __init__(self, storage, offset, size, stride):
-        self.storage, self.offset, self.size, self.stride = storage, int(offset), tuple(size), tuple(stride)
-
-    def numel(self):
-        n = 1
-        for s in self.size:
-            n *= s
-        return n
-
-    def contiguous_bytes(self):
-        """The elements in row-major order as bytes of the storage's dtype and byte order."""
-        es = self.storage.stype.itemsize
-        n = self.numel()
-        expected = []
-        acc = 1
-        for s in reversed(self.size):
-            expected.insert(0, acc)
-            acc *= s
-        data = self.storage.data
-        if n == 0:
-            return b""
-        if all(sz == 1 or st == ex for sz, st, ex in zip(self.size, self.stride, expected)):
-            start = self.offset * es
-            if start + n * es > len(data):
-                raise ConversionError("a tensor reaches past the end of its storage")
-            return data[start : start + n * es]
-        out = bytearray(n * es)
-        for flat in range(n):
-            rem, pos = flat, self.offset
-            for sz, st in zip(reversed(self.size), reversed(self.stride)):
-                pos += (rem % sz) * st
-                rem //= sz
-            if (pos + 1) * es > len(data) or pos < 0:
-                raise ConversionError("a tensor reaches past the end of its storage")
-            out[flat * es : (flat + 1) * es] = data[pos * es : (pos + 1) * es]
-        return bytes(out)
-
-
-def _rebuild_tensor_v2(storage, storage_offset, size, stride, requires_grad=False, backward_hooks=None, metadata=None):
-    if not isinstance(storage, Storage):
-        raise ConversionError("_rebuild_tensor_v2 without a storage")
-    return Tensor(storage, storage_offset, size, stride)
-
-
-def _rebuild_tensor(storage, storage_offset, size, stride):
-    return _rebuild_tensor_v2(storage, storage_offset, size, stride)
-
-
-def _rebuild_parameter(data, requires_grad=False, backward_hooks=None):
-    return data
-
-
-ALLOWED = {
-    ("collections", "OrderedDict"): collections.OrderedDict,
-    ("torch._utils", "_rebuild_tensor_v2"): _rebuild_tensor_v2,
-    ("torch._utils", "_rebuild_tensor"): _rebuild_tensor,
-    ("torch._utils", "_rebuild_parameter"): _rebuild_parameter,
-}
-
-
-class RestrictedUnpickler(pickle.Unpickler):
-    """Resolves only the globals of a plain state_dict; storages come from the archive."""
-
-    def __init__(self, file, archive, prefix):
-        super().__init__(file)
-        self.archive, self.prefix = archive, prefix
-        self.storages = {}
-
-    def find_class(self, module, name):
-        if module == "torch" and name in STORAGE_TYPES:
-            return StorageType(name)
-        if (module, name) in ALLOWED:
-            return ALLOWED[(module, name)]
-        raise ConversionError(f"refusing to load {module}.{name}: not part of a plain state_dict")
-
-    def persistent_load(self, pid):
-        if not (isinstance(pid, tuple) and len(pid) >= 3 and pid[0] == "storage"):
-            raise ConversionError(f"unsupported persistent id {pid!r}")
-        stype, key = pid[1], str(pid[2])
-        if not isinstance(stype, StorageType):
-            raise ConversionError(f"unsupported storage type {stype!r}")
-        if key not in self.storages:
-            try:
-                data = self.archive.read(f"{self.prefix}/data/{key}")
-            except KeyError:
-                raise ConversionError(f"storage {key} is missing from the archive") from None
-            self.storages[key] = Storage(stype, data)
-        return self.storages[key]
+# The torch storage classes (dtypes) a GCFSR checkpoint may hold.
+STORAGE_TYPES = ("FloatStorage", "HalfStorage", "BFloat16Storage", "DoubleStorage")
 
 
 def read_checkpoint(path):
     """The unpickled top-level object of a zip-format .pth file, and the archive's byte order."""
     if not zipfile.is_zipfile(path):
         raise ConversionError("not a zip-format PyTorch checkpoint (legacy pre-1.6 files are not supported)")
-    with zipfile.ZipFile(path) as archive:
-        pkls = [n for n in archive.namelist() if n.endswith("/data.pkl") and n.count("/") == 1]
-        if len(pkls) != 1:
-            raise ConversionError("the archive does not hold exactly one <name>/data.pkl")
-        prefix = pkls[0][: -len("/data.pkl")]
-        byteorder = "little"
-        if f"{prefix}/byteorder" in archive.namelist():
-            byteorder = archive.read(f"{prefix}/byteorder").decode().strip()
-        with archive.open(pkls[0]) as f:
-            try:
-                obj = RestrictedUnpickler(f, archive, prefix).load()
-            except ConversionError:
-                raise
-            except Exception as exc:
-                raise ConversionError(f"cannot unpickle {pkls[0]}: {exc}") from None
-    return obj, byteorder
+    return read_zip_checkpoint(path, STORAGE_TYPES, little_endian_only=False)
 
 
 def select_state_dict(obj, key):
@@ -220,40 +86,6 @@ def architecture(tensors):
     return 2**log_size, rows // num_latent
 
 
-def to_little_endian(raw, stype, byteorder):
-    if byteorder == "little" or stype.itemsize == 1:
-        return raw
-    n = len(raw) // stype.itemsize
-    return struct.pack(f"<{n}{stype.code}", *struct.unpack(f">{n}{stype.code}", raw))
-
-
-def write_safetensors(path, tensors, byteorder, metadata):
-    header = {"__metadata__": metadata}
-    blobs, offset = [], 0
-    for name, t in tensors.items():
-        raw = to_little_endian(t.contiguous_bytes(), t.storage.stype, byteorder)
-        header[name] = {"dtype": t.storage.stype.dtype, "shape": list(t.size), "data_offsets": [offset, offset + len(raw)]}
-        blobs.append(raw)
-        offset += len(raw)
-    text = json.dumps(header, separators=(",", ":")).encode()
-    text += b" " * ((8 - len(text) % 8) % 8)
-    tmp = f"{path}.tmp-{os.getpid()}"
-    with open(tmp, "wb") as f:
-        f.write(struct.pack("<Q", len(text)))
-        f.write(text)
-        for raw in blobs:
-            f.write(raw)
-    os.replace(tmp, path)
-
-
-def sha256_of(path):
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def convert(src, dst, kind, key="auto"):
     if key == "auto":
         key = "params_ema" if kind == "controllable" else None
@@ -271,7 +103,10 @@ def convert(src, dst, kind, key="auto"):
         "source_sha256": sha256_of(src),
         "source_key": key or "",
     }
-    write_safetensors(dst, tensors, byteorder, metadata)
+    entries = [
+        (name, t.storage.stype.dtype, t.size, t.little_endian_bytes(byteorder)) for name, t in tensors.items()
+    ]
+    write_safetensors(dst, entries, metadata)
     return len(tensors), out_size, num_style_feat
 
 

@@ -25,14 +25,14 @@ keep converted files out of the repository unless that is settled.
 """
 
 import argparse
-import hashlib
 import io
-import json
 import os
 import pickle
 import re
-import struct
 import sys
+
+sys.path.insert(0, os.path.dirname(os.path.realpath(__file__)))  # checkpoint_io sits next to this script
+from checkpoint_io import ConversionError, array_entry, sha256_of, unpickle, write_safetensors  # noqa: E402
 
 FORMAT = "avatarback-lpips-v1"
 SHIFT = (-0.030, -0.088, -0.188)
@@ -64,10 +64,6 @@ SLICE_STARTS = {"alex": (2, 5, 8, 10), "vgg": (4, 9, 16, 23)}
 TAP_CHANNELS = {"alex": (64, 192, 384, 256, 256), "vgg": (64, 128, 256, 512, 512)}
 
 
-class ConversionError(Exception):
-    """A problem with an input file, reported as one line."""
-
-
 def numpy():
     try:
         import numpy as np
@@ -80,14 +76,6 @@ def conv_prefix(net, index):
     """The lpips state-dict prefix of torchvision features[index]."""
     slice_no = 1 + sum(index >= s for s in SLICE_STARTS[net])
     return f"net.slice{slice_no}.{index}"
-
-
-def sha256_of(path):
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 class NumpyOnlyUnpickler(pickle.Unpickler):
@@ -137,12 +125,7 @@ def flatten(tree, prefix=""):
 def read_jax_checkpoint(path):
     with open(path, "rb") as f:
         data = f.read()
-    try:
-        tree = NumpyOnlyUnpickler(io.BytesIO(data)).load()
-    except ConversionError:
-        raise
-    except Exception as exc:
-        raise ConversionError(f"cannot unpickle: {exc}") from None
+    tree = unpickle(NumpyOnlyUnpickler(io.BytesIO(data)))
     flat = flatten(tree)
     if all(k.startswith("params/") for k in flat):
         flat = {k[len("params/") :]: v for k, v in flat.items()}
@@ -234,26 +217,6 @@ def from_torch(backbone, lin, verify):
     return net, tensors
 
 
-def write_safetensors(path, tensors, metadata):
-    """Header length (u64 LE), JSON header padded to 8 bytes, raw little-endian data; written atomically."""
-    header = {"__metadata__": metadata}
-    blobs, offset = [], 0
-    for name, a in tensors.items():
-        raw = a.astype("<f4").tobytes()
-        header[name] = {"dtype": "F32", "shape": list(a.shape), "data_offsets": [offset, offset + len(raw)]}
-        blobs.append(raw)
-        offset += len(raw)
-    text = json.dumps(header, separators=(",", ":")).encode()
-    text += b" " * ((8 - len(text) % 8) % 8)
-    tmp = f"{path}.tmp-{os.getpid()}"
-    with open(tmp, "wb") as f:
-        f.write(struct.pack("<Q", len(text)))
-        f.write(text)
-        for raw in blobs:
-            f.write(raw)
-    os.replace(tmp, path)
-
-
 def convert(args):
     """Returns (output path, net, tensor count)."""
     np = numpy()
@@ -280,7 +243,7 @@ def convert(args):
         "source": os.path.basename(source),
         "source_sha256": digest,
     }
-    write_safetensors(out, tensors, metadata)
+    write_safetensors(out, [array_entry(name, a.astype("<f4")) for name, a in tensors.items()], metadata)
     return out, net, len(tensors)
 
 
