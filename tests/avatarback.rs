@@ -283,3 +283,42 @@ fn fit_init_from_a_gaussian_avatars_export_runs_the_avatarback_stages_on_it() {
         assert!(x == y, "{f} differs after SIGKILL and resume of an --init-from run");
     }
 }
+
+/// Every AvatarBack stage runs with the SurFhead avatar through the same interfaces: reconstruct (surfels, geometry
+/// losses, blend weights) → ssg on its renders → synthesize → refine with ASA; the outputs include the rendered
+/// normals, the PLY is in the 2DGS layout, and a process SIGKILLed while refine writes a checkpoint resumes from the
+/// one before to byte-identical outputs.
+#[test]
+fn the_avatarback_stages_run_on_a_surfhead_avatar_and_resume_after_sigkill() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = capture(dir.path());
+    let mut cfg = config();
+    cfg.avatar.kind = avatarback::avatar::kind::KindName::Surfhead;
+    cfg.train.surfel.dist_from_iter = 5;
+    cfg.train.surfel.normal_from_iter = 10;
+    let straight = fit_with(&cfg, dir.path(), &data, "surf", None);
+    assert!(straight.status.success(), "{}", String::from_utf8_lossy(&straight.stderr));
+    let run = dir.path().join("surf/ab");
+    for f in OUTPUTS.iter().chain(&["normals.png", "baseline/normals.png"]) {
+        assert!(run.join(f).is_file(), "missing {f}");
+    }
+    let metrics: serde_json::Value = serde_json::from_slice(&std::fs::read(run.join("metrics.json")).unwrap()).unwrap();
+    assert_eq!(metrics["primitives"], "surfels");
+    assert_eq!(avatarback::splat::ply::ply_scale_count(&run.join("point_cloud.ply")).unwrap(), 2);
+    let ckpt = avatarback::avatar::checkpoint::load_latest(&run.join("refine/checkpoints")).checkpoint.unwrap();
+    assert!(ckpt.tensors.contains_key("gaussians/blend_weights/value"), "the refined avatar keeps its blend weights");
+
+    use std::os::unix::process::ExitStatusExt;
+    let point = "write:ckpt-00000012.safetensors";
+    let killed = fit_with(&cfg, dir.path(), &data, "surf-killed", Some(point));
+    assert_eq!(killed.status.signal(), Some(9), "not killed ({:?})", killed.status);
+    let run_dir = dir.path().join("surf-killed/ab");
+    resume(&run_dir, point);
+    let done: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(run_dir.join("refine/done.json")).unwrap()).unwrap();
+    assert_eq!((done["resumed_from_step"].clone(), done["iterations_last_session"].clone()), (10.into(), 2.into()));
+    for f in OUTPUTS.iter().chain(&["normals.png"]) {
+        let (a, b) = (std::fs::read(run.join(f)).unwrap(), std::fs::read(run_dir.join(f)).unwrap());
+        assert!(a == b, "{f} differs after SIGKILL and resume");
+    }
+}
