@@ -4,8 +4,7 @@
 mod common;
 use common::files_under;
 
-use std::path::{Path, PathBuf};
-use std::sync::OnceLock;
+use std::path::Path;
 
 use avatarback::avatar::binding::{face_frames, world_pose};
 use avatarback::avatar::checkpoint::{load_latest, write_checkpoint};
@@ -15,7 +14,6 @@ use avatarback::avatar::subject::{load_subject, Subject};
 use avatarback::avatar::terms::{LossTerm, LrSchedule, StepContext, TermParameter};
 use avatarback::avatar::train::Recipe;
 use avatarback::avatar::{Avatar, FitConfig, Trainer};
-use avatarback::data::capture::{make_procedural_subject, CaptureConfig};
 use avatarback::head::HeadModel;
 use avatarback::pipeline::resources::Resources;
 use avatarback::pipeline::terms::build_terms;
@@ -76,31 +74,6 @@ fn posed_gaussians_follow_their_faces_under_rotation_and_scaling() {
     }
 }
 
-/// A tiny procedural capture shared by the tests of this file (made once per process).
-fn tiny_capture() -> &'static Path {
-    static DIR: OnceLock<PathBuf> = OnceLock::new();
-    DIR.get_or_init(|| {
-        let root = Path::new(env!("CARGO_TARGET_TMPDIR"));
-        remove_stale_captures(root);
-        let dir = root.join(format!("avatarback-test-capture-{}", std::process::id()));
-        let cfg =
-            CaptureConfig { scale: 0.12, timesteps: 3, test_timesteps: 1, back_views: 2, ..CaptureConfig::small(3) };
-        make_procedural_subject(&cfg, &dir).expect("capture");
-        dir
-    })
-}
-
-/// Deletes captures left by earlier test processes (older than an hour, so concurrent runs keep theirs).
-fn remove_stale_captures(root: &Path) {
-    let hour = std::time::Duration::from_secs(3600);
-    for entry in std::fs::read_dir(root).into_iter().flatten().flatten() {
-        let stale = entry.metadata().and_then(|m| m.modified()).map(|t| t.elapsed().unwrap_or_default() > hour);
-        if entry.file_name().to_string_lossy().starts_with("avatarback-test-capture-") && stale.unwrap_or(false) {
-            let _ = std::fs::remove_dir_all(entry.path());
-        }
-    }
-}
-
 /// A short config for the tiny capture: densification, an opacity reset and the SH ramp all happen early.
 fn tiny_config(iterations: u64) -> FitConfig {
     let mut cfg = FitConfig::demo();
@@ -124,7 +97,7 @@ fn tiny_config(iterations: u64) -> FitConfig {
 }
 
 fn subject(device: &Device) -> Subject {
-    load_subject(tiny_capture(), HeadModel::procedural(device), true).expect("subject")
+    load_subject(common::tiny_capture::dir(), HeadModel::procedural(device), true).expect("subject")
 }
 
 fn trainer(cfg: &FitConfig, subject: &Subject) -> Trainer {
@@ -203,7 +176,7 @@ fn pseudo_views_from_a_resource_supervise_the_back_of_the_head() {
     use avatarback::pipeline::artifacts::{PseudoView, PseudoViews};
     let device = Device::flex();
     let subject = subject(&device);
-    let back = avatarback::avatar::subject::load_back_views(tiny_capture(), &device, true).unwrap();
+    let back = avatarback::avatar::subject::load_back_views(common::tiny_capture::dir(), &device, true).unwrap();
     assert!(!back.is_empty());
     let to_u8 = |v: f32| (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8;
     let views = back
@@ -370,7 +343,7 @@ fn fit_resume_after_kill_matches_uninterrupted_run() {
     let mut cfg = tiny_config(45);
     cfg.name = "straight".into();
     let opts = |cfg: &FitConfig, stop_at| FitOptions {
-        data: Some(tiny_capture().to_path_buf()),
+        data: Some(common::tiny_capture::dir().to_path_buf()),
         config: cfg.clone(),
         out: out.path().to_path_buf(),
         resume: None,
@@ -456,7 +429,7 @@ fn sigkilled_fit_resumes_from_the_right_checkpoint_to_the_same_result() {
     std::fs::write(&cfg_path, cfg.to_toml()).unwrap();
     let fit_cmd = |out: &str, device: &str| {
         let mut c = std::process::Command::new(bin);
-        c.arg("fit").arg("--quiet").arg("--config").arg(&cfg_path).arg("--data").arg(tiny_capture());
+        c.arg("fit").arg("--quiet").arg("--config").arg(&cfg_path).arg("--data").arg(common::tiny_capture::dir());
         c.arg("--device").arg(device).arg("--out").arg(dir.path().join(out));
         c.env_remove(avatarback::failpoint::KILL_AT_VAR);
         c

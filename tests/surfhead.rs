@@ -2,8 +2,7 @@
 //! against an analytic plane, training with the geometry losses on a tiny capture, exact in-process resume, and
 //! the avatar file round trip.
 
-use std::path::{Path, PathBuf};
-use std::sync::OnceLock;
+mod common;
 
 use avatarback::avatar::checkpoint::{load_latest, write_checkpoint};
 use avatarback::avatar::export::write_avatar;
@@ -13,7 +12,6 @@ use avatarback::avatar::subject::{load_subject, Subject};
 use avatarback::avatar::surface::depth_normals;
 use avatarback::avatar::train::Recipe;
 use avatarback::avatar::{Avatar, AvatarKind, FitConfig, Posed, Trainer};
-use avatarback::data::capture::{make_procedural_subject, CaptureConfig};
 use avatarback::head::{FlameParams, HeadModel};
 use avatarback::splat::Camera;
 use burn::prelude::*;
@@ -146,19 +144,8 @@ fn depth_normals_of_a_plane_are_its_normal() {
     assert_eq!(&v[0..3], &[0.0; 3], "the border has no neighbours on both sides");
 }
 
-fn tiny_capture() -> &'static Path {
-    static DIR: OnceLock<PathBuf> = OnceLock::new();
-    DIR.get_or_init(|| {
-        let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("surfhead-test-capture-{}", std::process::id()));
-        let cfg =
-            CaptureConfig { scale: 0.12, timesteps: 3, test_timesteps: 1, back_views: 2, ..CaptureConfig::small(3) };
-        make_procedural_subject(&cfg, &dir).expect("capture");
-        dir
-    })
-}
-
 fn subject(device: &Device) -> Subject {
-    load_subject(tiny_capture(), HeadModel::procedural(device), true).expect("subject")
+    load_subject(common::tiny_capture::dir(), HeadModel::procedural(device), true).expect("subject")
 }
 
 /// The SurFhead demo config shrunk to the tiny capture: densification, both geometry losses and the SH ramp start

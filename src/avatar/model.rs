@@ -11,7 +11,7 @@ use burn::prelude::*;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 
-use super::binding::{face_frames, world_pose, FaceFrames};
+use super::binding::{face_frames, world_pose};
 use super::kind::AvatarKind;
 use super::optim::ParamGroup;
 use super::posed::Posed;
@@ -238,17 +238,6 @@ impl Avatar {
             translation: row(head_group::TRANSLATION),
             static_offset: self.static_offset.clone(),
         }
-    }
-
-    /// Face frames of the posed mesh at `timestep`.
-    pub fn frames(&self, head: &[Tensor<2>], timestep: usize) -> FaceFrames {
-        self.frames_mapped(head, timestep, &|v| v)
-    }
-
-    /// Face frames of the posed mesh at `timestep` after `map` moved its vertices \[V, 3\].
-    pub fn frames_mapped(&self, head: &[Tensor<2>], timestep: usize, map: VertexMap) -> FaceFrames {
-        let vertices = self.head.forward_single(&self.head_params_at(head, timestep));
-        face_frames(map(vertices), self.faces_flat.clone())
     }
 
     /// The avatar posed at `timestep` from group values (plain or autodiff leaves), and the face scale k_f \[F\]

@@ -11,6 +11,7 @@
 
 use burn::prelude::*;
 
+use super::binding::cross;
 use super::config::SurfelTrainConfig;
 use crate::splat::{Camera, SurfelOutput};
 
@@ -57,7 +58,8 @@ pub fn depth_normals(depth: Tensor<2>, camera: &Camera) -> Tensor<3> {
     let dx = points.clone().slice(s![1..h - 1, 2..w, ..]) - points.clone().slice(s![1..h - 1, 0..w - 2, ..]);
     let dy = points.clone().slice(s![2..h, 1..w - 1, ..]) - points.slice(s![0..h - 2, 1..w - 1, ..]);
     // x right, y down, z forward: dx × dy points away from the camera, so dy × dx faces it.
-    let n = cross3(dy, dx);
+    let m = (h - 2) * (w - 2);
+    let n: Tensor<3> = cross(dy.reshape([m, 3]), dx.reshape([m, 3])).reshape([h - 2, w - 2, 3]);
     let len = (n.clone() * n.clone()).sum_dim(2).clamp_min(1e-20).sqrt();
     let inner = n / len;
     let device = inner.device();
@@ -77,15 +79,4 @@ fn back_project(depth: Tensor<2>, camera: &Camera) -> Tensor<3> {
     let ry = Tensor::<2>::from_data(TensorData::new(ys, [h, 1]), &device).expand([h, w]);
     let rays: Tensor<3> = Tensor::stack(vec![rx, ry, Tensor::ones([h, w], &device)], 2);
     rays * depth.reshape([h, w, 1])
-}
-
-/// Per-pixel cross product of \[H,W,3\] fields.
-fn cross3(a: Tensor<3>, b: Tensor<3>) -> Tensor<3> {
-    let c = |t: &Tensor<3>, i: usize| t.clone().slice(s![.., .., i..i + 1]);
-    let (ax, ay, az) = (c(&a, 0), c(&a, 1), c(&a, 2));
-    let (bx, by, bz) = (c(&b, 0), c(&b, 1), c(&b, 2));
-    Tensor::cat(
-        vec![ay.clone() * bz.clone() - az.clone() * by.clone(), az * bx.clone() - ax.clone() * bz, ax * by - ay * bx],
-        2,
-    )
 }

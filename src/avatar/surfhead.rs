@@ -15,7 +15,9 @@
 use burn::prelude::*;
 
 use super::binding::{face_frames, normalize, quaternion_product};
-use super::jacobian::{blend_face_polar, blend_weights, deformation_gradients, edge_neighbours, face_polar};
+use super::jacobian::{
+    blend_face_polar, blend_weights, deformation_gradients, edge_neighbours, face_polar, skin_faces,
+};
 use crate::head::{HeadModel, HeadParams};
 use crate::splat::Surfels;
 use crate::tensor_ops::select_rows;
@@ -78,13 +80,7 @@ impl SurfheadRig {
 
     /// Updates the per-surfel blend faces after the binding changed.
     pub fn set_binding(&mut self, binding: &[u32], device: &Device) {
-        let rows: Vec<i32> = binding
-            .iter()
-            .flat_map(|&f| {
-                let [a, b, c] = self.neighbours[f as usize];
-                [f as i32, a as i32, b as i32, c as i32]
-            })
-            .collect();
+        let rows: Vec<i32> = skin_faces(binding, &self.neighbours).into_iter().flatten().map(|f| f as i32).collect();
         self.skin_faces = Some(Tensor::from_data(TensorData::new(rows, [binding.len(), 4]), device));
     }
 

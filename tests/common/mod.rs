@@ -4,6 +4,7 @@
 
 pub mod slurm;
 pub mod small_fit;
+pub mod tiny_capture;
 pub mod tiny_run;
 
 use std::path::{Path, PathBuf};
