@@ -97,6 +97,7 @@ fn aligned_loss(tr: &Trainer, view: &View, x: [[f32; 3]; 3], opts: &RenderOption
         pose: &pose,
         pose_mapped: &pose_mapped,
         head: &head,
+        density_views: None,
     };
     let loss = AlignedPseudoViewLoss::view_loss(&ctx, view, &params[0], &params[1], &params[2]);
     let value = loss.clone().into_scalar::<f32>() as f64;
@@ -193,4 +194,77 @@ fn asa_recovers_a_known_similarity_while_the_head_stays_near_its_tracking() {
         .fold(0.0f32, f32::max);
     eprintln!("largest change of a head parameter: {drift:.4}");
     assert!(drift < 0.02, "head parameters drifted by {drift}");
+}
+
+/// The densification statistic (accumulated view-space gradient norm, visibility count) after one iteration with
+/// an unaligned pseudo-view term of weight `weight` over `pseudo` (`None`: no term).
+fn statistic_after_one_step(base: &Trainer, subject: &Subject, pseudo: &[View], weight: Option<f64>) -> [Vec<f32>; 2] {
+    let mut cfg = config(10);
+    cfg.train.densify_from_iter = 0;
+    cfg.train.densify_until_iter = 10;
+    cfg.train.densification_interval = 1000;
+    let terms: Vec<Box<dyn LossTerm>> = weight
+        .map(|w| Box::new(avatarback::pipeline::terms::PseudoViewLoss::from_views(w, pseudo.to_vec())) as _)
+        .into_iter()
+        .collect();
+    let recipe = Recipe { train: &cfg.train, render: &cfg.render };
+    let rng = Trainer::seeded_rng(7);
+    let mut tr = Trainer::new(base.avatar.clone(), recipe, subject.train.clone(), subject.extent, terms, rng).unwrap();
+    tr.step();
+    let ckpt = tr.to_checkpoint();
+    let host = |k: &str| {
+        let t: Tensor<1> = ckpt.tensors[k].to_float(&Device::flex()).unwrap();
+        t.try_into_vec_as::<f32>().unwrap()
+    };
+    [host("stats/grad_accum"), host("stats/denom")]
+}
+
+/// Pseudo views count in GaussianAvatars' densification statistic as views of their own, at unit weight, while the
+/// refinement densifies: what one iteration adds over an iteration without the term is exactly the view-space
+/// gradient norm of the *unweighted* pseudo-view L1 (computed here through a render of our own) and one visibility
+/// per Gaussian the pseudo camera sees, whatever the term's weight. Without this, the pseudo loss's weight 0.01
+/// scales its gradients 100× below the 0.0002 threshold and the back never densifies.
+#[test]
+fn pseudo_views_count_in_the_densification_statistic_at_unit_weight() {
+    let device = Device::flex();
+    let subject = load_subject(capture(), HeadModel::procedural(&device), true).unwrap();
+    let base = trained(&subject, 40);
+    let back = avatarback::avatar::subject::load_back_views(capture(), &device, true).unwrap();
+    let pseudo = vec![View { timestep: 0, ..back[back.len() / 2].clone() }];
+
+    // The pseudo view's own statistic, through a separate render with a probe.
+    let ad = device.clone().autodiff();
+    let gaussians: Vec<Tensor<2>> = base.avatar.gaussian_values().into_iter().map(Tensor::autodiff).collect();
+    let head: Vec<Tensor<2>> = base.avatar.head_values().into_iter().map(Tensor::autodiff).collect();
+    let posed = base.avatar.pose(&gaussians, &head, 0).0;
+    let probe = Tensor::<1>::zeros([posed.len()], &ad).require_grad();
+    let mut opts = base.render_options();
+    let train = config(10).train;
+    opts.sh_degree = avatarback::avatar::schedule::sh_degree_at(1, train.sh_increase_interval, train.sh_degree);
+    let out = posed.render(&pseudo[0].camera, base.background().autodiff(), &opts, Some(probe.clone()));
+    let loss = avatarback::metrics::l1_loss(out.rgb, pseudo[0].image.clone().autodiff());
+    let expected = probe.grad(&loss.backward()).unwrap().try_into_vec_as::<f32>().unwrap();
+    let seen: Vec<f32> =
+        out.radii.inner().try_into_vec_as::<f32>().unwrap().iter().map(|&r| f32::from(r > 0.0)).collect();
+
+    let [g0, d0] = statistic_after_one_step(&base, &subject, &pseudo, None);
+    let mut only_pseudo = 0;
+    for weight in [0.01, 1.0] {
+        let [g, d] = statistic_after_one_step(&base, &subject, &pseudo, Some(weight));
+        for i in 0..g.len() {
+            let added = g[i] - g0[i];
+            let tol = 1e-4 * expected[i].abs().max(g[i].abs()) + 1e-9;
+            assert!(
+                (added - expected[i]).abs() <= tol,
+                "weight {weight}, Gaussian {i}: added {added}, own {}",
+                expected[i]
+            );
+            assert_eq!(d[i] - d0[i], seen[i], "weight {weight}, Gaussian {i}: visibility");
+            only_pseudo += usize::from(expected[i] > 10.0 * g0[i]);
+        }
+    }
+    // The training view's visibility is its frustum, so it counts the back Gaussians too, but with a gradient
+    // through the face's occlusion only: the pseudo view is where their statistic comes from.
+    assert!(only_pseudo > 0, "some Gaussians get their statistic from the pseudo view");
+    eprintln!("{} of {} Gaussians get over 10x more statistic from the pseudo view", only_pseudo / 2, g0.len());
 }

@@ -118,6 +118,7 @@ fn one_backward_reaches_everything(device: &Device, label: &str) {
         pose: &pose,
         pose_mapped: &pose_mapped,
         head: &head_leaves,
+        density_views: None,
     };
     let loss = term.loss(&ctx, &params).expect("the joint term applies");
     let grads = loss.backward();

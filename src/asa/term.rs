@@ -54,8 +54,14 @@ impl AlignedPseudoViewLoss {
 
     /// The unweighted loss of one view with the similarity (s, r, t), each \[1, 3\].
     pub fn view_loss(ctx: &StepContext, view: &View, s: &Tensor<2>, r: &Tensor<2>, t: &Tensor<2>) -> Tensor<1> {
+        Self::weighted_view_loss(ctx, view, [s, r, t], 0.0)
+    }
+
+    /// As [`AlignedPseudoViewLoss::view_loss`], for a loss that enters the total with `weight` (> 0: the view also
+    /// counts in the densification statistic while density control is on).
+    fn weighted_view_loss(ctx: &StepContext, view: &View, [s, r, t]: [&Tensor<2>; 3], weight: f64) -> Tensor<1> {
         let map = |v: Tensor<2>| apply_similarity(v, s.clone(), r.clone(), t.clone());
-        let out = ctx.render_view_mapped(view.timestep, &view.camera, &map);
+        let out = ctx.render_counted_view_mapped(view.timestep, &view.camera, &map, weight);
         l1_loss(out.rgb, view.image.clone().autodiff())
     }
 }
@@ -79,6 +85,6 @@ impl LossTerm for AlignedPseudoViewLoss {
 
     fn loss(&mut self, ctx: &StepContext, params: &[Tensor<2>]) -> Option<Tensor<1>> {
         let view = &self.views[((ctx.step - 1) % self.views.len() as u64) as usize];
-        Some(Self::view_loss(ctx, view, &params[0], &params[1], &params[2]))
+        Some(Self::weighted_view_loss(ctx, view, [&params[0], &params[1], &params[2]], self.weight))
     }
 }

@@ -10,6 +10,8 @@
 //! must be a deterministic function of its construction, so resumed runs stay exact. The registry that builds
 //! terms from `[[extra_losses]]` (and from what earlier stages produced) is `pipeline::terms`.
 
+use std::cell::RefCell;
+
 use burn::prelude::*;
 
 use super::config::LossTermSpec;
@@ -43,6 +45,35 @@ pub struct StepContext<'a> {
     /// This iteration's head-model parameter groups (autodiff leaves when the head is fine-tuned), in the order of
     /// `avatar::model::head_group`, each \[timesteps, k\].
     pub head: &'a [Tensor<2>],
+    /// Where extra views record their densification probes, while density control is on (`None`: off).
+    pub density_views: Option<&'a DensityViews>,
+}
+
+/// The densification probes of the extra views rendered in one iteration, so that views a term supervises (the
+/// pseudo back views) count in GaussianAvatars' view-space gradient statistic as the training view does.
+#[derive(Default)]
+pub struct DensityViews(RefCell<Vec<DensityView>>);
+
+/// One extra view's probe (the autodiff leaf whose gradient is each Gaussian's view-space gradient norm), its
+/// radii, and the weight its loss enters the total with (divided out, so each view counts at unit weight).
+pub struct DensityView {
+    /// The probe leaf, \[N\].
+    pub probe: Tensor<1>,
+    /// Screen radii of the render (0 = not visible), \[N\].
+    pub radii: Tensor<1>,
+    /// The term's weight.
+    pub weight: f64,
+}
+
+impl DensityViews {
+    /// The probes recorded so far, leaving none.
+    pub fn take(&self) -> Vec<DensityView> {
+        self.0.take()
+    }
+
+    fn push(&self, view: DensityView) {
+        self.0.borrow_mut().push(view);
+    }
 }
 
 impl StepContext<'_> {
@@ -57,6 +88,38 @@ impl StepContext<'_> {
     /// Renders the avatar at `timestep` with its vertices moved by `map`, from `camera`.
     pub fn render_view_mapped(&self, timestep: usize, camera: &Camera, map: VertexMap) -> RenderOutput {
         (self.pose_mapped)(timestep, map).render(camera, self.background.clone(), self.options, None)
+    }
+
+    /// As [`StepContext::render_view_mapped`], for a view whose loss enters the total with `weight`: while density
+    /// control is on, the view also counts in the densification statistic (at unit weight).
+    pub fn render_counted_view_mapped(
+        &self,
+        timestep: usize,
+        camera: &Camera,
+        map: VertexMap,
+        weight: f64,
+    ) -> RenderOutput {
+        let posed = (self.pose_mapped)(timestep, map);
+        self.render_counted(&posed, camera, weight)
+    }
+
+    /// As [`StepContext::render_view`], counted in the densification statistic like
+    /// [`StepContext::render_counted_view_mapped`].
+    pub fn render_counted_view(&self, timestep: usize, camera: &Camera, weight: f64) -> RenderOutput {
+        let posed = if timestep == self.timestep { self.posed.clone() } else { (self.pose)(timestep) };
+        self.render_counted(&posed, camera, weight)
+    }
+
+    fn render_counted(&self, posed: &Posed, camera: &Camera, weight: f64) -> RenderOutput {
+        let sink = self.density_views.filter(|_| weight > 0.0);
+        let Some(sink) = sink else {
+            return posed.render(camera, self.background.clone(), self.options, None);
+        };
+        let device = self.background.clone().inner().device();
+        let probe = Tensor::<1>::zeros([posed.len()], &device).autodiff().require_grad();
+        let out = posed.render(camera, self.background.clone(), self.options, Some(probe.clone()));
+        sink.push(DensityView { probe, radii: out.radii.clone().inner(), weight });
+        out
     }
 }
 

@@ -13,6 +13,7 @@ pub mod eval_prior;
 pub mod eval_refiner;
 pub mod export;
 pub mod fit;
+pub mod frame;
 pub mod generate;
 pub mod invert;
 pub mod judge;
@@ -47,6 +48,8 @@ pub enum Command {
     EvalPrior(eval_prior::Args),
     /// Invert a generator on a set of views (multi-view PTI): latent, tuned generator, novel views.
     Invert(invert::Args),
+    /// Find the `[avatarback] frame` of a head model and a generator: its face registered to the mean head.
+    Frame(frame::Args),
     /// Train the built-in generator prior on the procedural 360° population (resumable).
     TrainPrior(train_prior::Args),
     /// Train the built-in refiner (a small GCFSR) on degraded population renders (resumable).
@@ -78,6 +81,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Capture(args) => capture::run(args),
         Command::Render(args) => render::run(args),
         Command::Invert(args) => invert::run(args),
+        Command::Frame(args) => frame::run(args),
         Command::Eval(args) => eval::run(args),
         Command::EvalPrior(args) => eval_prior::run(args),
         Command::TrainPrior(args) => train_prior::run(args),

@@ -163,7 +163,7 @@ impl LossTerm for PseudoViewLoss {
 
     fn loss(&mut self, ctx: &StepContext, _params: &[Tensor<2>]) -> Option<Tensor<1>> {
         let view = &self.views[((ctx.step - 1) % self.views.len() as u64) as usize];
-        let out = ctx.render_view(view.timestep, &view.camera);
+        let out = ctx.render_counted_view(view.timestep, &view.camera, self.weight);
         Some(l1_loss(out.rgb, view.image.clone().autodiff()))
     }
 }

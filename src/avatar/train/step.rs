@@ -11,7 +11,7 @@ use super::Trainer;
 use crate::avatar::model::{group, VertexMap};
 use crate::avatar::schedule::{expon_lr, sh_degree_at};
 use crate::avatar::surface::geometry_loss;
-use crate::avatar::terms::StepContext;
+use crate::avatar::terms::{DensityViews, StepContext};
 use crate::metrics::{dssim_loss, l1_loss};
 use crate::splat::RenderOptions;
 
@@ -55,6 +55,8 @@ impl Trainer {
         let avatar = &self.avatar;
         let pose = |t: usize| avatar.pose(&leaves.gaussians, &leaves.head, t).0;
         let pose_mapped = |t: usize, map: VertexMap| avatar.pose_mapped(&leaves.gaussians, &leaves.head, t, map).0;
+        let density_views = DensityViews::default();
+        let densifying = it < cfg.densify_until_iter;
         let ctx = StepContext {
             step: it,
             timestep: view.timestep,
@@ -67,6 +69,7 @@ impl Trainer {
             pose: &pose,
             pose_mapped: &pose_mapped,
             head: &leaves.head,
+            density_views: densifying.then_some(&density_views),
         };
         for (term, params) in self.terms.iter_mut().zip(&leaves.terms) {
             if let Some(l) = term.loss(&ctx, params) {
@@ -78,8 +81,13 @@ impl Trainer {
         let psnr_value = measure.then(|| image_psnr(out.rgb.clone().inner(), view.image.clone()));
         let grads = loss.backward();
 
-        let (densified, opacity_replaced) = if it < cfg.densify_until_iter {
+        let (densified, opacity_replaced) = if densifying {
             self.accumulate_statistics(probe.grad(&grads), visible, radii);
+            for extra in density_views.take() {
+                let grad = extra.probe.grad(&grads).map(|g| g.div_scalar(extra.weight));
+                let visible = extra.radii.clone().greater_elem(0.0).float();
+                self.accumulate_statistics(grad, visible, extra.radii);
+            }
             self.density_control(it, face_scale.inner())
         } else {
             (None, false)

@@ -141,6 +141,10 @@ pub struct RefineConfig {
     /// Pseudo views also supervise the other training timesteps, their cameras moved with the head's rigid pose
     /// (false, the default: only the timestep the inversion used, as the paper does).
     pub all_timesteps: bool,
+    /// Density control during the refinement, with the pseudo views counted in its view-space gradient statistic
+    /// (each at unit weight): clone, split and prune every `train.densification_interval` iterations until this
+    /// iteration (0: off; no opacity reset either way).
+    pub densify_until: u64,
 }
 
 impl Default for RefineConfig {
@@ -154,6 +158,7 @@ impl Default for RefineConfig {
             mode: RefineMode::Staged,
             joint: JointConfig::default(),
             all_timesteps: false,
+            densify_until: 0,
         }
     }
 }

@@ -28,14 +28,15 @@ pub struct Refine {
 }
 
 /// The training recipe of the refinement: the run's, for `cfg.iterations` more iterations, at the full SH degree,
-/// with the head fine-tuned and no densification or opacity reset.
+/// with the head fine-tuned, no opacity reset, and density control only up to `cfg.densify_until`.
 pub fn refine_recipe(train: &TrainConfig, cfg: &RefineConfig) -> TrainConfig {
     let mut t = train.clone();
     t.iterations = cfg.iterations.max(1);
     t.position_lr_max_steps = t.iterations;
     t.sh_increase_interval = 1;
-    t.densify_from_iter = u64::MAX / 2;
-    t.densify_until_iter = 0;
+    // From 0, so the white-background opacity reset (at `densify_from_iter`) never fires.
+    t.densify_from_iter = 0;
+    t.densify_until_iter = cfg.densify_until;
     t.opacity_reset_interval = u64::MAX / 2;
     t.finetune_head = true;
     // The baseline has been through SurFhead's geometry-loss warm-up, so refinement keeps them on throughout.
