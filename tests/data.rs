@@ -392,3 +392,29 @@ fn a_population_subject_can_be_captured_with_its_own_identity_and_hair() {
     let b = std::fs::read(other.join("images/00000_08.png")).unwrap();
     assert_ne!(a, b);
 }
+
+/// `capture --torso` adds shoulders below the neck, in the images and in the masks, and changes nothing else: the
+/// rows above the shoulders are the same pixels with and without it (the torso draws nothing from the subject's
+/// random stream), and the shoulders' rows, background without it, are foreground with it.
+#[test]
+fn the_torso_adds_shoulders_and_nothing_else() {
+    let dir = tempfile::tempdir().unwrap();
+    let base =
+        CaptureConfig { scale: 0.15, timesteps: 2, test_timesteps: 1, back_views: 1, ..CaptureConfig::default() };
+    let capture = |torso: bool, name: &str| {
+        let out = dir.path().join(name);
+        make_procedural_subject(&CaptureConfig { torso, ..base.clone() }, &out).unwrap();
+        Dataset::load(&out, Split::Val).unwrap().image(0).unwrap()
+    };
+    let (head, bust) = (capture(false, "head"), capture(true, "bust"));
+    let (w, h) = (head.width as usize, head.height as usize);
+    let covered =
+        |img: &avatarback::data::dataset::FrameImage, y: usize| (0..w).filter(|&x| img.mask[y * w + x] > 0.5).count();
+    // The head's neck is about a fifth of the width; shoulders span far more.
+    let bottom = h - 1;
+    assert!(covered(&head, bottom) < w / 4, "head-only bottom row covers {}", covered(&head, bottom));
+    assert!(covered(&bust, bottom) > w / 2, "bust bottom row covers {}", covered(&bust, bottom));
+    let top_rows = h * 55 / 100;
+    let same = (0..top_rows * w * 3).all(|i| head.rgb[i] == bust.rgb[i]);
+    assert!(same, "the torso changed pixels above the shoulders");
+}

@@ -114,6 +114,10 @@ pub struct TrainConfig {
     /// SurFhead avatars only: the geometry losses and the blend-weight learning rate.
     #[serde(default)]
     pub surfel: SurfelTrainConfig,
+    /// Extra Gaussians seeded on the training masks' visual hull where the head model has no surface (shoulders
+    /// of a bust, hair far from the scalp); `points = 0`, the default, is GaussianAvatars' initialisation alone.
+    #[serde(default)]
+    pub hull: super::hull::HullConfig,
 }
 
 /// The SurFhead additions to the recipe (docs/avatar.md §10; defaults are SurFhead's published recipe).

@@ -22,6 +22,8 @@ pub struct Subject {
     pub flame: Vec<FlameParams>,
     /// Training views.
     pub train: Vec<View>,
+    /// The training views' foreground masks \[H·W\] in \[0, 1\] (all ones when the dataset has none).
+    pub train_masks: Vec<Vec<f32>>,
     /// GaussianAvatars' scene extent E of the training cameras.
     pub extent: f32,
     /// Novel-view validation views (camera 8, training timesteps); may be empty.
@@ -49,8 +51,10 @@ pub fn load_subject(dir: &Path, head: HeadModel, white: bool) -> anyhow::Result<
     let test = optional(Split::Test)?;
     let splits: Vec<&Dataset> = [Some(&train), val.as_ref(), test.as_ref()].into_iter().flatten().collect();
     let flame = per_timestep_params(&splits, &head);
+    let train_masks = (0..train.len()).map(|i| train.image(i).map(|img| img.mask.clone())).collect::<Result<_, _>>()?;
     Ok(Subject {
         train: views_of(&train, &device, white)?,
+        train_masks,
         extent: train.cameras_extent(),
         val: val.as_ref().map(|d| views_of(d, &device, white)).transpose()?.unwrap_or_default(),
         test: test.as_ref().map(|d| views_of(d, &device, white)).transpose()?.unwrap_or_default(),

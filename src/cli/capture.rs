@@ -47,6 +47,9 @@ pub struct Args {
     /// Samples per pixel along each axis (0 = automatic).
     #[arg(long, default_value_t = 0)]
     pub supersample: u32,
+    /// Give the procedural subject shoulders and an upper chest (a bust, as real captures and scans are).
+    #[arg(long, conflicts_with = "mesh")]
+    pub torso: bool,
     /// A textured head scan (OBJ+MTL or binary glTF) to capture instead of the procedural head.
     #[arg(long)]
     pub mesh: Option<PathBuf>,
@@ -70,6 +73,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         back_views: args.back_views,
         supersample: args.supersample,
         progress: true,
+        torso: args.torso,
     };
     check_out_folder(&args.out, args.force)?;
     let mut s = write_dir_atomically(&args.out, |tmp| match &args.mesh {

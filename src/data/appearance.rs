@@ -29,6 +29,8 @@ pub enum Material {
     Eye(usize),
     /// The hair shell (and curtain).
     Hair,
+    /// The torso's clothing (`capture --torso`).
+    Cloth,
 }
 
 /// The colours and style of one subject (drawn from the seed).
@@ -99,7 +101,26 @@ impl Appearance {
             Material::Mouth => Vec3::new(0.22, 0.06, 0.06),
             Material::Eye(k) => self.eye_albedo(p - lm.eye_centres[k], lm.eye_radius),
             Material::Hair => self.hair_albedo(p),
+            Material::Cloth => self.cloth_albedo(p),
         }
+    }
+
+    /// A plain knit in one of a few garment colours, picked by the subject's noise offset (so adding the torso draws
+    /// nothing from the seed's stream and leaves every other colour of the subject as it was).
+    fn cloth_albedo(&self, p: Vec3) -> Vec3 {
+        const GARMENTS: [[f32; 3]; 6] = [
+            [0.16, 0.22, 0.38],
+            [0.55, 0.56, 0.58],
+            [0.12, 0.12, 0.13],
+            [0.50, 0.14, 0.13],
+            [0.78, 0.74, 0.66],
+            [0.20, 0.36, 0.26],
+        ];
+        let pick = (self.noise_offset.x * 10.0) as usize % GARMENTS.len();
+        let q = p + self.noise_offset;
+        let knit = 0.08 * (fbm(q * 60.0, 3) - 0.5)
+            + 0.03 * (value_noise(Vec3::new(p.x * 700.0, p.y * 250.0, p.z * 700.0)) - 0.5);
+        (Vec3::from(GARMENTS[pick]) * (1.0 + knit)).clamp(Vec3::ZERO, Vec3::ONE)
     }
 
     fn skin_albedo(&self, p: Vec3, lm: &Landmarks) -> Vec3 {
@@ -229,6 +250,7 @@ pub fn shade(albedo: Vec3, n: Vec3, to_eye: Vec3, material: Material) -> Vec3 {
         Material::Mouth => (0.02, 8.0),
         Material::Eye(_) => (0.55, 160.0),
         Material::Hair => (0.10, 14.0),
+        Material::Cloth => (0.03, 8.0),
     };
     let sky = 0.26 + 0.10 * n.y;
     let mut diffuse = Vec3::splat(sky) * Vec3::new(0.98, 1.0, 1.04);

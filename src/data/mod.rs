@@ -19,6 +19,7 @@ pub mod raster;
 pub mod register;
 pub mod rig;
 pub mod scan;
+pub mod torso;
 pub mod transforms;
 
 pub use capture::{make_procedural_subject, make_scan_subject, CaptureConfig, CaptureSummary};

@@ -12,6 +12,7 @@ use glam::Vec3;
 use crate::data::appearance::{material_of, shade, Appearance, HairParams, Material};
 use crate::data::hair::hair_shell;
 use crate::data::raster;
+use crate::data::torso::torso_mesh;
 use crate::head::arrays::vertex_normals;
 use crate::head::procedural::ProceduralHead;
 use crate::head::{vertices_to_host, FlameParams, HeadModel, ModelArrays};
@@ -83,6 +84,36 @@ impl ProceduralScene {
             })
             .collect();
         Self { arrays: s, materials }
+    }
+
+    /// The scene with the torso of `data::torso` appended: skinned rigidly to the root joint, without
+    /// correctives, skin above the neckline and cloth below.
+    pub fn with_torso(mut self) -> Self {
+        let torso = torso_mesh();
+        let a = &mut self.arrays;
+        let (v, nt) = (a.num_vertices(), torso.vertices.len());
+        let widen = |data: &[f32], rows: usize, per_vertex: usize| -> Vec<f32> {
+            data.chunks(v * per_vertex)
+                .take(rows)
+                .flat_map(|row| row.iter().copied().chain(std::iter::repeat_n(0.0, nt * per_vertex)))
+                .collect()
+        };
+        a.shapedirs = widen(&a.shapedirs, a.n_shape, 3);
+        a.exprdirs = widen(&a.exprdirs, a.n_expr, 3);
+        a.posedirs = widen(&a.posedirs, crate::head::lbs::POSE_FEATURES, 3);
+        a.j_regressor = widen(&a.j_regressor, crate::head::NUM_JOINTS, 1);
+        for _ in 0..nt {
+            a.weights.push(1.0);
+            a.weights.extend(std::iter::repeat_n(0.0, crate::head::NUM_JOINTS - 1));
+        }
+        a.v_template.extend(torso.vertices.iter().map(|p| p.to_array()));
+        for (f, face) in torso.faces.iter().enumerate() {
+            a.faces.push(face.map(|i| i + v as u32));
+            a.face_regions.push(crate::head::Region::Other);
+            self.materials.push(if torso.is_skin(f) { Material::Skin } else { Material::Cloth });
+        }
+        a.name = format!("{} + torso", a.name);
+        self
     }
 
     /// Number of triangles.

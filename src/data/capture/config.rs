@@ -29,6 +29,8 @@ pub struct CaptureConfig {
     pub supersample: u32,
     /// Show a progress bar.
     pub progress: bool,
+    /// Add shoulders and an upper chest below the neck (`data::torso`), as real captures have.
+    pub torso: bool,
 }
 
 impl Default for CaptureConfig {
@@ -43,6 +45,7 @@ impl Default for CaptureConfig {
             back_views: 8,
             supersample: 0,
             progress: false,
+            torso: false,
         }
     }
 }

@@ -23,6 +23,7 @@ pub fn make_procedural_subject(cfg: &CaptureConfig, out_dir: &Path) -> anyhow::R
     let head = generated();
     let (look, identity) = subject_of(cfg, &head.arrays);
     let scene = ProceduralScene::new(head, &look.hair_style);
+    let scene = if cfg.torso { scene.with_torso() } else { scene };
     let mut params = animate(cfg, &head.arrays);
     if let Some(subject) = identity {
         for p in &mut params {

@@ -1,0 +1,135 @@
+//! Seeding Gaussians on the training masks' visual hull (`avatar::hull`, `Avatar::add_bound_points`,
+//! `[train.hull]`): on a bust capture the hull's points are the shoulders, each seeded Gaussian sits exactly at its
+//! point with the requested size and colour after posing, a SurFhead avatar is refused, and a short training run on
+//! the bust ends with a better validation image with the seeds than without.
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use avatarback::avatar::hull::{hull_surface_points, HullConfig, HullPoint, MaskedView};
+use avatarback::avatar::kind::AvatarKind;
+use avatarback::avatar::seed_points::SeedError;
+use avatarback::avatar::subject::{load_subject, Subject};
+use avatarback::avatar::train::{background_color, Recipe};
+use avatarback::avatar::{Avatar, FitConfig, Trainer};
+use avatarback::data::capture::{make_procedural_subject, CaptureConfig};
+use avatarback::head::{vertices_to_host, HeadModel};
+use avatarback::splat::math::SH_C0;
+use burn::prelude::*;
+use glam::Vec3;
+use rand::SeedableRng;
+
+fn bust() -> &'static Path {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("hull-bust-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let cfg = CaptureConfig {
+            scale: 0.15,
+            timesteps: 2,
+            test_timesteps: 1,
+            back_views: 1,
+            torso: true,
+            ..CaptureConfig::small(2)
+        };
+        make_procedural_subject(&cfg, &dir).expect("capture");
+        dir
+    })
+}
+
+fn hull_points(subject: &Subject, avatar: &Avatar, cfg: &HullConfig) -> Vec<HullPoint> {
+    let rgb: Vec<Vec<f32>> = subject.train.iter().map(|v| v.image.clone().try_into_vec_as::<f32>().unwrap()).collect();
+    let views: Vec<MaskedView> = subject
+        .train
+        .iter()
+        .zip(&subject.train_masks)
+        .zip(&rgb)
+        .filter(|((v, _), _)| v.timestep == 0)
+        .map(|((v, mask), rgb)| MaskedView { camera: &v.camera, mask, rgb })
+        .collect();
+    let params = avatar.head_params_at(&avatar.head_values(), 0);
+    let head: Vec<Vec3> = vertices_to_host(avatar.head.forward(&params)).into_iter().map(Vec3::from).collect();
+    hull_surface_points(&views, &views, &head, cfg, &mut rand_chacha::ChaCha8Rng::seed_from_u64(3))
+}
+
+#[test]
+fn seeded_gaussians_sit_on_the_shoulders_with_their_size_and_colour() {
+    let device = Device::flex();
+    let subject = load_subject(bust(), HeadModel::procedural(&device), true).unwrap();
+    let mut rng = Trainer::seeded_rng(0);
+    let mut avatar = Avatar::new(subject.head.clone(), &subject.flame, 3, &mut rng).unwrap();
+    let cfg = HullConfig { points: 400, ..HullConfig::default() };
+    let points = hull_points(&subject, &avatar, &cfg);
+    assert_eq!(points.len(), 400);
+    // The head model ends at the neck (y = −0.20 m); the shoulders start below the chin.
+    let below_chin = points.iter().filter(|p| p.position.y < -0.13).count();
+    assert!(below_chin > 300, "only {below_chin} of 400 points are below the chin");
+
+    let before = avatar.len();
+    let seeds: Vec<(Vec3, Vec3)> = points.iter().map(|p| (p.position, p.colour)).collect();
+    avatar.add_bound_points(&seeds, cfg.voxel, 0).unwrap();
+    assert_eq!(avatar.len(), before + 400);
+    let posed = avatar.pose_current(0);
+    let g = posed.gaussians().unwrap();
+    let means = g.means.clone().try_into_vec_as::<f32>().unwrap();
+    let scales = g.log_scales.clone().try_into_vec_as::<f32>().unwrap();
+    let sh = g.sh.clone().try_into_vec_as::<f32>().unwrap();
+    let k = sh.len() / (avatar.len() * 3);
+    for (i, p) in points.iter().enumerate() {
+        let j = before + i;
+        let m = Vec3::from_slice(&means[j * 3..j * 3 + 3]);
+        assert!(m.distance(p.position) < 1e-5, "Gaussian {j} at {m}, its point at {}", p.position);
+        for s in &scales[j * 3..j * 3 + 3] {
+            assert!((s.exp() - cfg.voxel).abs() < 1e-5 * cfg.voxel.max(1.0), "scale {}", s.exp());
+        }
+        let colour = Vec3::from_slice(&sh[j * k * 3..j * k * 3 + 3]) * SH_C0 + 0.5;
+        assert!(colour.distance(p.colour) < 1e-5, "colour {colour} for {}", p.colour);
+    }
+
+    let mut surfels = Avatar::with_kind(
+        AvatarKind::Surfhead { jacobian_blend: false },
+        subject.head.clone(),
+        &subject.flame,
+        3,
+        &mut rng,
+    )
+    .unwrap();
+    assert_eq!(surfels.add_bound_points(&seeds, cfg.voxel, 0), Err(SeedError::NotGaussianAvatars));
+}
+
+/// Validation PSNR on the bust after `iterations` of the demo recipe, with or without the hull's seeds.
+fn trained_val_psnr(subject: &Subject, iterations: u64, seeds: usize) -> f64 {
+    let mut cfg = FitConfig::demo();
+    let t = &mut cfg.train;
+    t.iterations = iterations;
+    t.position_lr_max_steps = iterations;
+    t.densify_from_iter = iterations / 4;
+    t.densify_until_iter = iterations * 3 / 4;
+    t.densification_interval = iterations / 8;
+    t.sh_increase_interval = iterations / 4;
+    let mut rng = Trainer::seeded_rng(0);
+    let mut avatar = Avatar::new(subject.head.clone(), &subject.flame, cfg.train.sh_degree, &mut rng).unwrap();
+    if seeds > 0 {
+        let hull = HullConfig { points: seeds, ..HullConfig::default() };
+        let points: Vec<(Vec3, Vec3)> =
+            hull_points(subject, &avatar, &hull).iter().map(|p| (p.position, p.colour)).collect();
+        avatar.add_bound_points(&points, hull.voxel, 0).unwrap();
+    }
+    let recipe = Recipe { train: &cfg.train, render: &cfg.render };
+    let mut tr = Trainer::new(avatar, recipe, subject.train.clone(), subject.extent, Vec::new(), rng).unwrap();
+    while !tr.finished() {
+        tr.step();
+    }
+    let device = subject.head.device().clone();
+    let bg = Tensor::<1>::from_data(TensorData::new(background_color(true).to_vec(), [3]), &device);
+    avatarback::avatar::evaluate::evaluate_views(&tr.avatar, &subject.val, &bg, &tr.render_options()).unwrap().psnr
+}
+
+#[test]
+fn on_a_bust_the_seeds_give_a_better_validation_image() {
+    let device = Device::flex();
+    let subject = load_subject(bust(), HeadModel::procedural(&device), true).unwrap();
+    let (without, with) = (trained_val_psnr(&subject, 300, 0), trained_val_psnr(&subject, 300, 1500));
+    eprintln!("bust validation PSNR after 300 iterations: {without:.2} dB without seeds, {with:.2} dB with");
+    assert!(with > without + 1.0, "{with} against {without}");
+}
