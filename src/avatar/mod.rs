@@ -20,6 +20,7 @@ pub mod import;
 pub mod jacobian;
 pub mod kind;
 pub mod model;
+pub mod opacity_term;
 pub mod optim;
 pub mod plot;
 pub mod posed;

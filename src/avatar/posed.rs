@@ -54,6 +54,14 @@ impl Posed {
         }
     }
 
+    /// Logit opacities \[N\].
+    pub fn logit_opacities(&self) -> &Tensor<1> {
+        match self {
+            Posed::Gaussians(g) => &g.logit_opacities,
+            Posed::Surfels(s) => &s.logit_opacities,
+        }
+    }
+
     /// Mean world position of the primitives (the centre orbit cameras look at).
     pub fn centre(&self) -> glam::Vec3 {
         let v = self.means().clone().mean_dim(0).try_into_vec_as::<f32>().expect("f32 means");

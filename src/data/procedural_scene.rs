@@ -106,7 +106,7 @@ impl ProceduralScene {
             a.weights.push(1.0);
             a.weights.extend(std::iter::repeat_n(0.0, crate::head::NUM_JOINTS - 1));
         }
-        a.v_template.extend(torso.vertices.iter().map(|p| p.to_array()));
+        a.v_template.extend(torso.vertices.iter().map(Vec3::to_array));
         for (f, face) in torso.faces.iter().enumerate() {
             a.faces.push(face.map(|i| i + v as u32));
             a.face_regions.push(crate::head::Region::Other);

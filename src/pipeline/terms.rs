@@ -1,7 +1,8 @@
 //! The registry of extra loss terms: builds the `[[extra_losses]]` of a config into [`LossTerm`]s, handing each
 //! kind the resources earlier stages produced (pseudo views, an alignment), not only its TOML options.
 //!
-//! Kinds: `alpha_coverage` (the avatar's mask term), `pseudo_views` (L1 against the pseudo views of an earlier
+//! Kinds: `alpha_coverage` (the avatar's mask term), `opacity` (the opacity regulariser against floaters,
+//! `avatar::opacity_term`), `pseudo_views` (L1 against the pseudo views of an earlier
 //! stage, one view per iteration in a fixed cycle), `aligned_pseudo_views` (the same through ASA's learnable
 //! similarity, which the term trains; options `lr` (0.005), `min_lr` (0), `anneal_steps` (3000): Adam with cosine
 //! annealing, starting from an earlier stage's alignment or the identity) and `head_regulariser` (‖φ − φ_orig‖² on
@@ -14,12 +15,14 @@ use super::artifacts::PseudoViews;
 use super::resources::Resources;
 use crate::asa::{AlignedPseudoViewLoss, HeadRegulariser};
 use crate::avatar::config::LossTermSpec;
+use crate::avatar::opacity_term::OpacityRegulariser;
 use crate::avatar::terms::{AlphaCoverage, LossTerm, LrSchedule, StepContext};
 use crate::avatar::train::{background_color, View};
 use crate::metrics::l1_loss;
 
 /// Kinds this build knows.
-pub const KNOWN_TERMS: [&str; 4] = ["alpha_coverage", "pseudo_views", "aligned_pseudo_views", "head_regulariser"];
+pub const KNOWN_TERMS: [&str; 5] =
+    ["alpha_coverage", "opacity", "pseudo_views", "aligned_pseudo_views", "head_regulariser"];
 
 /// Why a loss term cannot be built.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -60,6 +63,7 @@ pub fn build_term(spec: &LossTermSpec, resources: &Resources) -> Result<Box<dyn 
     }
     match spec.kind.as_str() {
         "alpha_coverage" => Ok(Box::new(AlphaCoverage::from_spec(spec).map_err(TermError::BadOption)?)),
+        "opacity" => Ok(Box::new(OpacityRegulariser::from_spec(spec).map_err(TermError::BadOption)?)),
         "pseudo_views" => {
             let views = resources
                 .pseudo_views

@@ -94,7 +94,7 @@ pub fn fit_frame(
     })
 }
 
-/// The mean head's visible surface from [`VIEWS`], generator frame, at neural rendering resolution `resolution`.
+/// The mean head's visible surface from `VIEWS`, generator frame, at neural rendering resolution `resolution`.
 pub fn mean_head_surface(generator: &Generator, device: &Device, resolution: usize) -> Vec<Vec3> {
     let settings = &generator.settings;
     let (pivot, radius) = (Vec3::from(settings.avg_camera_pivot), settings.avg_camera_radius);
@@ -142,7 +142,7 @@ pub fn face_vertices(head: &HeadModel) -> Vec<Vec3> {
 /// Trimmed ICP for `q = s·p + t` from `source` onto `target`: (s, t, RMS of the kept source distances, target
 /// units). Starts from matching widths and the most forward points (the nose tips); each step pairs every source
 /// point with its nearest target point and every target point in front of the source's box with its nearest source
-/// point, keeps the closest [`KEEP`] of each, and solves for s and t in closed form.
+/// point, keeps the closest `KEEP` of each, and solves for s and t in closed form.
 pub fn register_scale_translation(source: &[Vec3], target: &[Vec3], iterations: usize) -> (f32, Vec3, f32) {
     let width = |pts: &[Vec3]| {
         let (lo, hi) = bounds(pts);
@@ -172,7 +172,7 @@ pub fn register_scale_translation(source: &[Vec3], target: &[Vec3], iterations: 
     (s, t, rms)
 }
 
-/// The closest [`KEEP`] of (index, (nearest, squared distance)) correspondences.
+/// The closest `KEEP` of (index, (nearest, squared distance)) correspondences.
 fn trimmed(mut pairs: Vec<(usize, (usize, f32))>) -> Vec<(usize, (usize, f32))> {
     pairs.sort_by(|a, b| a.1 .1.total_cmp(&b.1 .1));
     pairs.truncate(((pairs.len() as f32 * KEEP).ceil() as usize).max(1).min(pairs.len()));
