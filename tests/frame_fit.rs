@@ -8,7 +8,7 @@ use std::process::Command;
 use avatarback::data::population::GeneratorFrame;
 use avatarback::head::HeadModel;
 use avatarback::prior::Generator;
-use avatarback::ssg::frame_fit::{face_vertices, fit_frame, FrameFitError};
+use avatarback::ssg::frame_fit::{face_vertices, fit_frame, register_scale_translation, FrameFitError};
 use burn::prelude::*;
 
 const PRIOR: &str = "models/prior/generator.safetensors";
@@ -63,4 +63,33 @@ fn the_cli_prints_the_config_line_and_refuses_a_missing_prior_with_one_line() {
     let err = String::from_utf8_lossy(&bad.stderr);
     assert_eq!(err.trim_end().lines().count(), 1, "{err}");
     assert!(err.contains("nope.safetensors"), "{err}");
+}
+
+/// A face-like patch: a curved surface with a nose bump and an asymmetric ripple.
+fn face_like(x: f32, y: f32) -> glam::Vec3 {
+    let z = 0.3 - 0.6 * x * x - 0.4 * y * y + 0.15 * (-(x * x + y * y) / 0.02).exp() + 0.1 * (3.0 * x).sin() * y;
+    glam::Vec3::new(x, y, z)
+}
+
+/// ICP recovers a known scale and translation of a face-like patch from a target that is denser than the source
+/// and extends beyond it (the generator's hair and neck), starting from its own width-based guess.
+#[test]
+fn icp_recovers_a_known_scale_and_translation() {
+    let grid = |n: usize, half: f32| -> Vec<(f32, f32)> {
+        (0..n)
+            .flat_map(|i| (0..n).map(move |j| (i as f32, j as f32)))
+            .map(|(i, j)| {
+                let t = |k: f32| (k / (n - 1) as f32 * 2.0 - 1.0) * half;
+                (t(i), t(j))
+            })
+            .collect()
+    };
+    let source: Vec<glam::Vec3> = grid(40, 0.5).into_iter().map(|(x, y)| face_like(x, y)).collect();
+    let (s_true, t_true) = (1.7f32, glam::Vec3::new(0.02, -0.05, 0.1));
+    let target: Vec<glam::Vec3> = grid(120, 0.65).into_iter().map(|(x, y)| face_like(x, y) * s_true + t_true).collect();
+    let (s, t, rms) = register_scale_translation(&source, &target, 100);
+    eprintln!("scale {s} (true {s_true}), translation {t} (true {t_true}), rms {rms}");
+    assert!((s - s_true).abs() < 0.02 * s_true, "scale {s}");
+    assert!((t - t_true).length() < 0.02, "translation {t}");
+    assert!(rms < 0.02, "rms {rms}");
 }

@@ -191,7 +191,7 @@ mod tests {
         let missing = build_term(&spec("pseudo_views", ""), &none).err().unwrap();
         assert!(matches!(missing, TermError::MissingResource { what: "pseudo views", .. }), "{missing}");
         let kind = build_term(&spec("teleport", ""), &none).err().unwrap();
-        assert!(kind.to_string().contains("alpha_coverage, pseudo_views, aligned_pseudo_views"), "{kind}");
+        assert!(kind.to_string().contains("alpha_coverage, opacity, pseudo_views, aligned_pseudo_views"), "{kind}");
         let missing = build_term(&spec("aligned_pseudo_views", "lr = 0.01"), &none).err().unwrap();
         assert!(matches!(missing, TermError::MissingResource { what: "pseudo views", .. }), "{missing}");
         let missing = build_term(&spec("head_regulariser", ""), &none).err().unwrap();

@@ -211,27 +211,3 @@ fn bounds(points: &[Vec3]) -> (Vec3, Vec3) {
 fn label_tensor(label: &[f32; 25], device: &Device) -> Tensor<2> {
     Tensor::from_data(TensorData::new(label.to_vec(), [1, 25]), device)
 }
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// A known similarity of a curved patch is recovered from a start 10 % and a few centimetres off.
-    #[test]
-    fn icp_recovers_a_known_scale_and_translation() {
-        let source: Vec<Vec3> = (0..30)
-            .flat_map(|i| (0..30).map(move |j| (i as f32 / 29.0 - 0.5, j as f32 / 29.0 - 0.5)))
-            .map(|(x, y)| Vec3::new(x, y, 0.3 - x * x - 0.5 * y * y + 0.2 * (3.0 * x).sin() * y))
-            .collect();
-        let (s_true, t_true) = (1.7f32, Vec3::new(0.02, -0.05, 0.1));
-        // The target is denser than the source and extends beyond it (the generator's hair and neck).
-        let target: Vec<Vec3> = (0..50)
-            .flat_map(|i| (0..50).map(move |j| (i as f32 / 49.0 * 1.4 - 0.7, j as f32 / 49.0 * 1.4 - 0.7)))
-            .map(|(x, y)| Vec3::new(x, y, 0.3 - x * x - 0.5 * y * y + 0.2 * (3.0 * x).sin() * y) * s_true + t_true)
-            .collect();
-        let (s, t, rms) = register_scale_translation(&source, &target, 60);
-        assert!((s - s_true).abs() < 0.02 * s_true, "scale {s}");
-        assert!((t - t_true).length() < 0.01, "translation {t}");
-        assert!(rms < 0.02, "rms {rms}");
-    }
-}
