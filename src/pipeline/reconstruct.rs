@@ -78,7 +78,16 @@ fn seed_hull_gaussians(avatar: &mut Avatar, subject: &Subject, hull: &HullConfig
     if hull.points == 0 {
         return Ok(());
     }
+    if avatar.kind().is_surfhead() {
+        eprintln!("warning: [train.hull] seeding is implemented for GaussianAvatars avatars only; the SurFhead avatar starts without seeds");
+        return Ok(());
+    }
     let Some(t0) = subject.train.iter().map(|v| v.timestep).min() else { return Ok(()) };
+    // A dataset without fg_masks reads as all foreground, which would carve nothing and seed the grid's edge.
+    if subject.train_masks.iter().all(|m| m.iter().all(|&x| x >= 1.0)) {
+        eprintln!("warning: [train.hull] needs foreground masks (fg_masks/); the dataset has none, so no Gaussians are seeded");
+        return Ok(());
+    }
     let rgb: Vec<Vec<f32>> =
         subject.train.iter().map(|v| v.image.clone().try_into_vec_as::<f32>().expect("f32")).collect();
     let views: Vec<MaskedView> = subject

@@ -85,6 +85,9 @@ fn config() -> FitConfig {
     t.densification_interval = 10;
     t.densify_until_iter = 45;
     t.opacity_reset_interval = 100_000;
+    // No visual-hull seeds: 45 iterations leave 3000 of them unconverged at opacity 0.1, a haze around the head
+    // that blurs the per-timestep silhouettes the animation tests compare (tests/hull.rs covers the seeding).
+    t.hull.points = 0;
     cfg.checkpoint.interval = 1000;
     cfg.eval.interval = 0;
     cfg.eval.turntable_frames = 1;
