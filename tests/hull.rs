@@ -1,23 +1,22 @@
 //! Seeding Gaussians on the training masks' visual hull (`avatar::hull`, `Avatar::add_bound_points`,
 //! `[train.hull]`): on a bust capture the hull's points are the shoulders, each seeded Gaussian sits exactly at its
-//! point with the requested size and colour after posing, a SurFhead avatar is refused, and a short training run on
-//! the bust ends with a better validation image with the seeds than without.
+//! point with the requested size and colour after posing, a SurFhead avatar and a dataset without masks are
+//! skipped, and a short training run on the bust ends with a better validation image with the seeds than without.
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-use avatarback::avatar::hull::{hull_surface_points, HullConfig, HullPoint, MaskedView};
+use avatarback::avatar::hull::{seed_avatar, HullConfig, HullPoint, Seeding};
 use avatarback::avatar::kind::AvatarKind;
 use avatarback::avatar::seed_points::SeedError;
 use avatarback::avatar::subject::{load_subject, Subject};
 use avatarback::avatar::train::{background_color, Recipe};
 use avatarback::avatar::{Avatar, FitConfig, Trainer};
 use avatarback::data::capture::{make_procedural_subject, CaptureConfig};
-use avatarback::head::{vertices_to_host, HeadModel};
+use avatarback::head::HeadModel;
 use avatarback::splat::math::SH_C0;
 use burn::prelude::*;
 use glam::Vec3;
-use rand::SeedableRng;
 
 fn bust() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
@@ -37,19 +36,12 @@ fn bust() -> &'static Path {
     })
 }
 
-fn hull_points(subject: &Subject, avatar: &Avatar, cfg: &HullConfig) -> Vec<HullPoint> {
-    let rgb: Vec<Vec<f32>> = subject.train.iter().map(|v| v.image.clone().try_into_vec_as::<f32>().unwrap()).collect();
-    let views: Vec<MaskedView> = subject
-        .train
-        .iter()
-        .zip(&subject.train_masks)
-        .zip(&rgb)
-        .filter(|((v, _), _)| v.timestep == 0)
-        .map(|((v, mask), rgb)| MaskedView { camera: &v.camera, mask, rgb })
-        .collect();
-    let params = avatar.head_params_at(&avatar.head_values(), 0);
-    let head: Vec<Vec3> = vertices_to_host(avatar.head.forward(&params)).into_iter().map(Vec3::from).collect();
-    hull_surface_points(&views, &views, &head, cfg, &mut rand_chacha::ChaCha8Rng::seed_from_u64(3))
+/// Seeds `avatar` through the library's own path; the points it seeded.
+fn seeded(avatar: &mut Avatar, subject: &Subject, cfg: &HullConfig) -> Vec<HullPoint> {
+    match seed_avatar(avatar, subject, cfg, 3) {
+        Seeding::Seeded(points) => points,
+        other => panic!("not seeded: {other:?}"),
+    }
 }
 
 #[test]
@@ -59,15 +51,13 @@ fn seeded_gaussians_sit_on_the_shoulders_with_their_size_and_colour() {
     let mut rng = Trainer::seeded_rng(0);
     let mut avatar = Avatar::new(subject.head.clone(), &subject.flame, 3, &mut rng).unwrap();
     let cfg = HullConfig { points: 400, ..HullConfig::default() };
-    let points = hull_points(&subject, &avatar, &cfg);
+    let before = avatar.len();
+    let points = seeded(&mut avatar, &subject, &cfg);
     assert_eq!(points.len(), 400);
     // The head model ends at the neck (y = −0.20 m); the shoulders start below the chin.
     let below_chin = points.iter().filter(|p| p.position.y < -0.13).count();
     assert!(below_chin > 300, "only {below_chin} of 400 points are below the chin");
 
-    let before = avatar.len();
-    let seeds: Vec<(Vec3, Vec3)> = points.iter().map(|p| (p.position, p.colour)).collect();
-    avatar.add_bound_points(&seeds, cfg.voxel, 0).unwrap();
     assert_eq!(avatar.len(), before + 400);
     let posed = avatar.pose_current(0);
     let g = posed.gaussians().unwrap();
@@ -94,7 +84,18 @@ fn seeded_gaussians_sit_on_the_shoulders_with_their_size_and_colour() {
         &mut rng,
     )
     .unwrap();
+    let seeds: Vec<(Vec3, Vec3)> = points.iter().map(|p| (p.position, p.colour)).collect();
     assert_eq!(surfels.add_bound_points(&seeds, cfg.voxel, 0), Err(SeedError::NotGaussianAvatars));
+    let surfels_before = surfels.len();
+    assert!(matches!(seed_avatar(&mut surfels, &subject, &cfg, 3), Seeding::Skipped(_)));
+    assert_eq!(surfels.len(), surfels_before);
+
+    // A dataset without fg_masks reads as all-ones masks: nothing is seeded (they would carve nothing).
+    let unmasked = Subject { train_masks: subject.train_masks.iter().map(|m| vec![1.0; m.len()]).collect(), ..subject };
+    let mut plain = Avatar::new(unmasked.head.clone(), &unmasked.flame, 3, &mut rng).unwrap();
+    let plain_before = plain.len();
+    assert!(matches!(seed_avatar(&mut plain, &unmasked, &cfg, 3), Seeding::Skipped(why) if why.contains("fg_masks")));
+    assert_eq!(plain.len(), plain_before);
 }
 
 /// Validation PSNR on the bust after `iterations` of the demo recipe, with or without the hull's seeds.
@@ -110,10 +111,7 @@ fn trained_val_psnr(subject: &Subject, iterations: u64, seeds: usize) -> f64 {
     let mut rng = Trainer::seeded_rng(0);
     let mut avatar = Avatar::new(subject.head.clone(), &subject.flame, cfg.train.sh_degree, &mut rng).unwrap();
     if seeds > 0 {
-        let hull = HullConfig { points: seeds, ..HullConfig::default() };
-        let points: Vec<(Vec3, Vec3)> =
-            hull_points(subject, &avatar, &hull).iter().map(|p| (p.position, p.colour)).collect();
-        avatar.add_bound_points(&points, hull.voxel, 0).unwrap();
+        seeded(&mut avatar, subject, &HullConfig { points: seeds, ..HullConfig::default() });
     }
     let recipe = Recipe { train: &cfg.train, render: &cfg.render };
     let mut tr = Trainer::new(avatar, recipe, subject.train.clone(), subject.extent, Vec::new(), rng).unwrap();

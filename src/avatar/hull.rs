@@ -10,9 +10,13 @@
 
 use glam::Vec3;
 use rand::seq::SliceRandom;
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
+use super::model::Avatar;
+use super::subject::Subject;
+use crate::data::point_cloud::bounds;
 use crate::splat::Camera;
 
 /// How the hull is carved and sampled (`[train.hull]`).
@@ -80,11 +84,54 @@ impl Grid {
     }
 }
 
-/// Surface points of the visual hull of `carving` (all training views) seen from `seeing` (the views whose pixels
-/// are marched), farther than `min_distance` from every vertex of `head`, sampled down to `cfg.points`.
+/// What [`seed_avatar`] did.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Seeding {
+    /// `points = 0`: nothing to do.
+    Off,
+    /// These points became Gaussians (appended after the avatar's own, in this order).
+    Seeded(Vec<HullPoint>),
+    /// Seeding does not apply; the reason, for a warning.
+    Skipped(&'static str),
+}
+
+/// Seeds a fresh avatar of `subject` as `cfg` says: the hull carved by the training views of the first timestep and
+/// seen from them, bound at that timestep, the sample drawn from a stream seeded by `seed`. SurFhead avatars and
+/// datasets without foreground masks (all-ones masks would carve nothing and seed the grid's edge) are skipped.
+pub fn seed_avatar(avatar: &mut Avatar, subject: &Subject, cfg: &HullConfig, seed: u64) -> Seeding {
+    if cfg.points == 0 {
+        return Seeding::Off;
+    }
+    if avatar.kind().is_surfhead() {
+        return Seeding::Skipped(
+            "seeding is implemented for GaussianAvatars avatars only; the SurFhead avatar starts without seeds",
+        );
+    }
+    if subject.train_masks.iter().all(|m| m.iter().all(|&x| x >= 1.0)) {
+        return Seeding::Skipped(
+            "it needs foreground masks (fg_masks/); the dataset has none, so no Gaussians are seeded",
+        );
+    }
+    let Some(t0) = subject.train.iter().map(|v| v.timestep).min() else { return Seeding::Off };
+    let first: Vec<(&crate::avatar::train::View, &Vec<f32>)> =
+        subject.train.iter().zip(&subject.train_masks).filter(|(v, _)| v.timestep == t0).collect();
+    let rgb: Vec<Vec<f32>> =
+        first.iter().map(|(v, _)| v.image.clone().try_into_vec_as::<f32>().expect("f32")).collect();
+    let views: Vec<MaskedView> =
+        first.iter().zip(&rgb).map(|((v, mask), rgb)| MaskedView { camera: &v.camera, mask, rgb }).collect();
+    let params = avatar.head_params_at(&avatar.head_values(), t0);
+    let head: Vec<Vec3> =
+        crate::head::vertices_to_host(avatar.head.forward(&params)).into_iter().map(Vec3::from).collect();
+    let points = hull_surface_points(&views, &head, cfg, &mut ChaCha8Rng::seed_from_u64(seed ^ 0x4855_4c4c));
+    let seeds: Vec<(Vec3, Vec3)> = points.iter().map(|p| (p.position, p.colour)).collect();
+    avatar.add_bound_points(&seeds, cfg.voxel, t0).expect("a GaussianAvatars avatar takes seeds");
+    Seeding::Seeded(points)
+}
+
+/// Surface points of the visual hull of `views` (carved by all of them, and their masked pixels marched), farther
+/// than `min_distance` from every vertex of `head`, sampled down to `cfg.points`.
 pub fn hull_surface_points(
-    carving: &[MaskedView],
-    seeing: &[MaskedView],
+    views: &[MaskedView],
     head: &[Vec3],
     cfg: &HullConfig,
     rng: &mut ChaCha8Rng,
@@ -92,8 +139,8 @@ pub fn hull_surface_points(
     if cfg.points == 0 || head.is_empty() {
         return Vec::new();
     }
-    let grid = carve(carving, head, cfg);
-    let mut points: Vec<HullPoint> = seeing.iter().flat_map(|v| first_hits(&grid, v, cfg)).collect();
+    let grid = carve(views, head, cfg);
+    let mut points: Vec<HullPoint> = views.iter().flat_map(|v| first_hits(&grid, v, cfg)).collect();
     let near_head = VertexBins::new(head, cfg.min_distance);
     points.retain(|p| !near_head.has_within(p.position, cfg.min_distance));
     dedupe_by_voxel(&grid, &mut points);
@@ -104,9 +151,7 @@ pub fn hull_surface_points(
 
 /// Carves the grid: a voxel is kept when at least two views see it and each of them has it in the mask.
 fn carve(views: &[MaskedView], head: &[Vec3], cfg: &HullConfig) -> Grid {
-    let (lo, hi) = head
-        .iter()
-        .fold((Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)), |(l, h), &p| (l.min(p), h.max(p)));
+    let (lo, hi) = bounds(head);
     let [side, below, above, depth] = cfg.margin;
     let origin = Vec3::new(lo.x - side, lo.y - below, lo.z - depth);
     let top = Vec3::new(hi.x + side, hi.y + above, hi.z + depth);
@@ -155,8 +200,9 @@ fn first_hits(grid: &Grid, view: &MaskedView, cfg: &HullConfig) -> Vec<HullPoint
     let (w, h) = (cam.width as usize, cam.height as usize);
     let to_world = cam.world_to_camera.inverse();
     let eye = to_world.transform_point3(Vec3::ZERO);
+    // March from the eye up to twice the grid's diagonal-ish span past its centre (the seeding runs once per fit).
     let far = (grid.dims[0] + grid.dims[1] + grid.dims[2]) as f32 * grid.voxel;
-    let near = (grid.centre([grid.dims[0] / 2, grid.dims[1] / 2, grid.dims[2] / 2]) - eye).length() - far;
+    let near = ((grid.centre([grid.dims[0] / 2, grid.dims[1] / 2, grid.dims[2] / 2]) - eye).length() - far).max(0.0);
     let step = grid.voxel * 0.5;
     let pixels: Vec<(usize, usize)> = (0..h).step_by(2).flat_map(|y| (0..w).step_by(2).map(move |x| (x, y))).collect();
     pixels
@@ -165,8 +211,8 @@ fn first_hits(grid: &Grid, view: &MaskedView, cfg: &HullConfig) -> Vec<HullPoint
         .filter_map(|(x, y)| {
             let d = Vec3::new((x as f32 + 0.5 - cam.cx) / cam.fx, (y as f32 + 0.5 - cam.cy) / cam.fy, 1.0);
             let dir = (to_world.transform_vector3(d)).normalize();
-            let mut t = near.max(0.0);
-            while t < near.max(0.0) + 2.0 * far {
+            let mut t = near;
+            while t < near + 2.0 * far {
                 let p = eye + dir * t;
                 if grid.index_of(p).is_some_and(|i| grid.occupied[i]) {
                     let c = (y * w + x) * 3;
@@ -278,7 +324,7 @@ mod tests {
             })
             .collect();
         let cfg = HullConfig { points: 100_000, voxel: 0.01, ..HullConfig::default() };
-        let points = hull_surface_points(&views, &views, &head, &cfg, &mut ChaCha8Rng::seed_from_u64(1));
+        let points = hull_surface_points(&views, &head, &cfg, &mut ChaCha8Rng::seed_from_u64(1));
         assert!(points.len() > 300, "{} points", points.len());
         let mut on_surface = 0;
         for p in &points {
@@ -305,8 +351,8 @@ mod tests {
         assert!(fraction > 0.5, "only {fraction} of the points are on the torso's faces");
         // Sampling keeps exactly `points` and is seeded.
         let few = HullConfig { points: 50, ..cfg };
-        let a = hull_surface_points(&views, &views, &head, &few, &mut ChaCha8Rng::seed_from_u64(2));
-        let b = hull_surface_points(&views, &views, &head, &few, &mut ChaCha8Rng::seed_from_u64(2));
+        let a = hull_surface_points(&views, &head, &few, &mut ChaCha8Rng::seed_from_u64(2));
+        let b = hull_surface_points(&views, &head, &few, &mut ChaCha8Rng::seed_from_u64(2));
         assert_eq!(a.len(), 50);
         assert_eq!(a, b);
     }

@@ -8,6 +8,7 @@ use glam::{Mat3, Vec3};
 use super::binding::face_frames;
 use super::model::{group, initial_logit_opacity, Avatar, GAUSSIAN_GROUPS};
 use super::optim::ParamGroup;
+use crate::data::point_cloud::nearest;
 use crate::splat::math::SH_C0;
 
 /// Why points cannot be added.
@@ -41,10 +42,10 @@ impl Avatar {
         let mut binding = self.binding().to_vec();
         let (mut means, mut log_scales, mut dc) = (Vec::new(), Vec::new(), Vec::new());
         for &(p, colour) in points {
-            let f = nearest_centroid(&centroids, p);
-            // R_f's columns are the face axes (row-major [3, 3] per face): local = R_fᵀ (p − T_f) / k_f.
-            let r = Mat3::from_cols_slice(&rotations[f * 9..f * 9 + 9]).transpose();
-            let local = r.transpose() * (p - centroids[f]) / scales[f];
+            let f = nearest(&centroids, p).0;
+            // R_f is stored row-major, so reading its 9 values as columns gives R_fᵀ: local = R_fᵀ (p − T_f) / k_f.
+            let r_transposed = Mat3::from_cols_slice(&rotations[f * 9..f * 9 + 9]);
+            let local = r_transposed * (p - centroids[f]) / scales[f];
             means.extend(local.to_array());
             log_scales.extend([(radius / scales[f]).ln(); 3]);
             dc.extend(((colour - Vec3::splat(0.5)) / SH_C0).to_array());
@@ -68,13 +69,4 @@ impl Avatar {
         self.set_binding(binding);
         Ok(())
     }
-}
-
-fn nearest_centroid(centroids: &[Vec3], p: Vec3) -> usize {
-    centroids
-        .iter()
-        .enumerate()
-        .map(|(i, c)| (i, c.distance_squared(p)))
-        .fold((0, f32::INFINITY), |a, b| if b.1 < a.1 { b } else { a })
-        .0
 }

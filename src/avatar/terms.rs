@@ -79,8 +79,16 @@ impl DensityViews {
 impl StepContext<'_> {
     /// Renders the avatar at `timestep` (this iteration's Gaussians when it is the current one) from `camera`.
     pub fn render_view(&self, timestep: usize, camera: &Camera) -> RenderOutput {
-        let posed = if timestep == self.timestep { self.posed.clone() } else { (self.pose)(timestep) };
-        posed.render(camera, self.background.clone(), self.options, None)
+        self.posed_at(timestep).render(camera, self.background.clone(), self.options, None)
+    }
+
+    /// The avatar posed at `timestep`: this iteration's when it is the current one.
+    fn posed_at(&self, timestep: usize) -> Posed {
+        if timestep == self.timestep {
+            self.posed.clone()
+        } else {
+            (self.pose)(timestep)
+        }
     }
 }
 
@@ -106,8 +114,7 @@ impl StepContext<'_> {
     /// As [`StepContext::render_view`], counted in the densification statistic like
     /// [`StepContext::render_counted_view_mapped`].
     pub fn render_counted_view(&self, timestep: usize, camera: &Camera, weight: f64) -> RenderOutput {
-        let posed = if timestep == self.timestep { self.posed.clone() } else { (self.pose)(timestep) };
-        self.render_counted(&posed, camera, weight)
+        self.render_counted(&self.posed_at(timestep), camera, weight)
     }
 
     fn render_counted(&self, posed: &Posed, camera: &Camera, weight: f64) -> RenderOutput {

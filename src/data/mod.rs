@@ -13,6 +13,7 @@ mod error;
 pub mod flame_param;
 pub mod hair;
 pub mod npy;
+pub mod point_cloud;
 pub mod population;
 pub mod procedural_scene;
 pub mod raster;

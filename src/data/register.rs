@@ -9,6 +9,7 @@
 use burn::prelude::*;
 use glam::Vec3;
 
+use crate::data::point_cloud::{bounds, nearest};
 use crate::head::{vertices_to_host, HeadModel};
 
 /// The fitted transform and identity.
@@ -53,9 +54,6 @@ pub fn register(model: &HeadModel, points: &[Vec3], steps: usize) -> Registratio
 /// Scale and translation that match the head widths and align the tops and the x/z centres. On a bust, the scan's
 /// head is found first ([`head_part`]), so the shoulders do not set the scale.
 fn initial_similarity(template: &[Vec3], points: &[Vec3]) -> (f32, Vec3) {
-    let bounds = |ps: &[Vec3]| {
-        ps.iter().fold((Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)), |(lo, hi), p| (lo.min(*p), hi.max(*p)))
-    };
     let (hl, hh) = bounds(template);
     let head = head_part(points);
     let (sl, sh) = bounds(&head);
@@ -107,9 +105,9 @@ fn chamfer_step(model: &HeadModel, points: &[Vec3], x: &[f32], neck_base: f32, d
     if kept.is_empty() {
         return (0.0, vec![0.0; x.len()]);
     }
-    let scan_to_head: Vec<i64> = kept.iter().map(|&i| nearest(&verts, moved[i]) as i64).collect();
+    let scan_to_head: Vec<i64> = kept.iter().map(|&i| nearest(&verts, moved[i]).0 as i64).collect();
     let kept_pts: Vec<Vec3> = kept.iter().map(|&i| moved[i]).collect();
-    let head_to_scan: Vec<i64> = verts.iter().map(|v| kept[nearest(&kept_pts, *v)] as i64).collect();
+    let head_to_scan: Vec<i64> = verts.iter().map(|v| kept[nearest(&kept_pts, *v).0] as i64).collect();
 
     let leaf =
         |v: Vec<f32>, n: usize| Tensor::<2>::from_data(TensorData::new(v, [1, n]), device).autodiff().require_grad();
@@ -138,18 +136,6 @@ fn chamfer_step(model: &HeadModel, points: &[Vec3], x: &[f32], neck_base: f32, d
     grad.extend(g(&shape));
     grad.resize(x.len(), 0.0);
     (value * 0.5, grad)
-}
-
-/// Index of the point of `set` nearest to `q` (brute force).
-fn nearest(set: &[Vec3], q: Vec3) -> usize {
-    let mut best = (f32::MAX, 0);
-    for (i, p) in set.iter().enumerate() {
-        let d = (*p - q).length_squared();
-        if d < best.0 {
-            best = (d, i);
-        }
-    }
-    best.1
 }
 
 /// A minimal Adam optimiser over a flat vector.

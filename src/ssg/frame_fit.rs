@@ -11,6 +11,7 @@
 use burn::prelude::*;
 use glam::Vec3;
 
+use crate::data::point_cloud::{bounds, nearest};
 use crate::data::population::GeneratorFrame;
 use crate::head::{HeadModel, Region};
 use crate::prior::camera::orbit_label;
@@ -188,24 +189,6 @@ fn solve_scale_translation(pairs: &[(Vec3, Vec3)]) -> (f32, Vec3) {
     let den: f32 = pairs.iter().map(|(p, _)| (*p - pm).length_squared()).sum();
     let s = num / den.max(f32::MIN_POSITIVE);
     (s, qm - pm * s)
-}
-
-/// Index and squared distance of the point of `points` nearest to `q` (brute force: a few thousand points).
-fn nearest(points: &[Vec3], q: Vec3) -> (usize, f32) {
-    points.iter().enumerate().fold((0, f32::INFINITY), |best, (i, p)| {
-        let d2 = p.distance_squared(q);
-        if d2 < best.1 {
-            (i, d2)
-        } else {
-            best
-        }
-    })
-}
-
-fn bounds(points: &[Vec3]) -> (Vec3, Vec3) {
-    points
-        .iter()
-        .fold((Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)), |(lo, hi), &p| (lo.min(p), hi.max(p)))
 }
 
 fn label_tensor(label: &[f32; 25], device: &Device) -> Tensor<2> {
