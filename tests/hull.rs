@@ -1,17 +1,17 @@
-//! Seeding Gaussians on the training masks' visual hull (`avatar::hull`, `Avatar::add_bound_points`,
-//! `[train.hull]`): on a bust capture the hull's points are the shoulders, each seeded Gaussian sits exactly at its
-//! point with the requested size and colour after posing, a SurFhead avatar and a dataset without masks are
-//! skipped, and a short training run on the bust ends with a better validation image with the seeds than without.
+//! Seeding primitives on the training masks' visual hull (`avatar::hull`, `Avatar::add_bound_points`,
+//! `[train.hull]`): on a bust capture the hull's points are the shoulders; after posing, each seeded Gaussian, and
+//! each SurFhead surfel through its Jacobian, sits exactly at its point with the requested size and colour; a
+//! dataset without masks is skipped; and a short training run on the bust ends with a better validation image with
+//! the seeds than without.
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use avatarback::avatar::hull::{seed_avatar, HullConfig, HullPoint, Seeding};
 use avatarback::avatar::kind::AvatarKind;
-use avatarback::avatar::seed_points::SeedError;
 use avatarback::avatar::subject::{load_subject, Subject};
 use avatarback::avatar::train::{background_color, Recipe};
-use avatarback::avatar::{Avatar, FitConfig, Trainer};
+use avatarback::avatar::{Avatar, FitConfig, Posed, Trainer};
 use avatarback::data::capture::{make_procedural_subject, CaptureConfig};
 use avatarback::head::HeadModel;
 use avatarback::splat::math::SH_C0;
@@ -38,7 +38,7 @@ fn bust() -> &'static Path {
 
 /// Seeds `avatar` through the library's own path; the points it seeded.
 fn seeded(avatar: &mut Avatar, subject: &Subject, cfg: &HullConfig) -> Vec<HullPoint> {
-    match seed_avatar(avatar, subject, cfg, 3) {
+    match seed_avatar(avatar, subject, cfg, 3).expect("seeding") {
         Seeding::Seeded(points) => points,
         other => panic!("not seeded: {other:?}"),
     }
@@ -76,26 +76,59 @@ fn seeded_gaussians_sit_on_the_shoulders_with_their_size_and_colour() {
         assert!(colour.distance(p.colour) < 1e-5, "colour {colour} for {}", p.colour);
     }
 
-    let mut surfels = Avatar::with_kind(
-        AvatarKind::Surfhead { jacobian_blend: false },
-        subject.head.clone(),
-        &subject.flame,
-        3,
-        &mut rng,
-    )
-    .unwrap();
-    let seeds: Vec<(Vec3, Vec3)> = points.iter().map(|p| (p.position, p.colour)).collect();
-    assert_eq!(surfels.add_bound_points(&seeds, cfg.voxel, 0), Err(SeedError::NotGaussianAvatars));
-    let surfels_before = surfels.len();
-    assert!(matches!(seed_avatar(&mut surfels, &subject, &cfg, 3), Seeding::Skipped(_)));
-    assert_eq!(surfels.len(), surfels_before);
-
     // A dataset without fg_masks reads as all-ones masks: nothing is seeded (they would carve nothing).
     let unmasked = Subject { train_masks: subject.train_masks.iter().map(|m| vec![1.0; m.len()]).collect(), ..subject };
     let mut plain = Avatar::new(unmasked.head.clone(), &unmasked.flame, 3, &mut rng).unwrap();
     let plain_before = plain.len();
-    assert!(matches!(seed_avatar(&mut plain, &unmasked, &cfg, 3), Seeding::Skipped(why) if why.contains("fg_masks")));
+    let skipped = seed_avatar(&mut plain, &unmasked, &cfg, 3).unwrap();
+    assert!(matches!(skipped, Seeding::Skipped(why) if why.contains("fg_masks")));
     assert_eq!(plain.len(), plain_before);
+}
+
+/// SurFhead surfels are posed through the canonical face frames and each one's (blended) Jacobian, so seeding
+/// solves for the local offset through that Jacobian: after posing, every seeded surfel sits at its point, with
+/// the requested size (before J) and colour, with and without Jacobian blend skinning, at the timestep seeded.
+#[test]
+fn seeded_surfels_sit_at_their_points_through_their_jacobians() {
+    let device = Device::flex();
+    let subject = load_subject(bust(), HeadModel::procedural(&device), true).unwrap();
+    let cfg = HullConfig { points: 200, ..HullConfig::default() };
+    for jacobian_blend in [false, true] {
+        let mut rng = Trainer::seeded_rng(0);
+        let kind = AvatarKind::Surfhead { jacobian_blend };
+        let mut avatar = Avatar::with_kind(kind, subject.head.clone(), &subject.flame, 3, &mut rng).unwrap();
+        let before = avatar.len();
+        let points = seeded(&mut avatar, &subject, &cfg);
+        assert_eq!(avatar.len(), before + points.len());
+        assert!(avatar.gaussians.iter().all(|g| g.rows() == avatar.len()), "every group has a row per surfel");
+        let Posed::Surfels(posed) = avatar.pose_current(0) else { panic!("SurFhead poses surfels") };
+        let means = posed.means.clone().try_into_vec_as::<f32>().unwrap();
+        let scales = posed.log_scales.clone().try_into_vec_as::<f32>().unwrap();
+        let sh = posed.sh.clone().try_into_vec_as::<f32>().unwrap();
+        let k = sh.len() / (avatar.len() * 3);
+        // The placement goes through J: the seeds' Jacobians are far from the identity (the head is posed).
+        let jacobians = posed.jacobians.clone().expect("surfels carry J").try_into_vec_as::<f32>().unwrap();
+        let identity = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+        let off_identity = (before..avatar.len())
+            .map(|j| jacobians[j * 9..j * 9 + 9].iter().zip(identity).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max))
+            .fold(0.0, f32::max);
+        assert!(off_identity > 0.01, "the seeds' Jacobians are within {off_identity} of the identity");
+        let mut worst = 0.0f32;
+        for (i, p) in points.iter().enumerate() {
+            let j = before + i;
+            worst = worst.max(Vec3::from_slice(&means[j * 3..j * 3 + 3]).distance(p.position));
+            for s in &scales[j * 2..j * 2 + 2] {
+                assert!((s.exp() - cfg.voxel).abs() < 1e-5, "scale {}", s.exp());
+            }
+            let colour = Vec3::from_slice(&sh[j * k * 3..j * k * 3 + 3]) * SH_C0 + 0.5;
+            assert!(colour.distance(p.colour) < 1e-5, "colour {colour} for {}", p.colour);
+        }
+        // Offsets reach 20 cm from the bound face; f32 round-off through J⁻¹ stays far below a micrometre per metre.
+        assert!(worst < 2e-5, "blend {jacobian_blend}: a seeded surfel lies {worst} m from its point");
+        eprintln!(
+            "blend {jacobian_blend}: |J - I| up to {off_identity:.3}, seeds within {worst:.2e} m of their points"
+        );
+    }
 }
 
 /// Validation PSNR on the bust after `iterations` of the demo recipe, with or without the hull's seeds.

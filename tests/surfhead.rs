@@ -177,9 +177,9 @@ fn trainer(cfg: &FitConfig, subject: &Subject) -> Trainer {
 }
 
 /// The SurFhead avatar trains on the tiny capture: validation PSNR rises well above its start (measured 13.9 →
-/// 17.2 dB in 200 iterations, with densification and the white-background opacity reset at iteration 20, both
-/// geometry losses on), densification adds surfels with two scales each, and the blend weights move (their gradient
-/// reaches them through J_b).
+/// 20.6 dB in 200 iterations at the demo's constant mean learning rate, with densification and the white-background
+/// opacity reset at iteration 20, both geometry losses on), densification adds surfels with two scales each, and the
+/// blend weights move (their gradient reaches them through J_b).
 #[test]
 fn surfhead_trains_on_a_tiny_capture() {
     let device = Device::flex();

@@ -322,11 +322,17 @@ mod tests {
         let demo = FitConfig::from_toml(include_str!("../../configs/surfhead_demo.toml")).unwrap();
         assert!(demo.avatar.kind().is_surfhead());
         assert_eq!((demo.train.surfel.dist_from_iter, demo.train.surfel.normal_from_iter), (120, 280));
-        // The SurFhead demo is the GaussianAvatars demo with only the avatar changed.
+        // The SurFhead demo is the GaussianAvatars demo with only the avatar changed: same capture, stages and
+        // AvatarBack settings, the same visual-hull seeding and the same (constant) mean learning rate.
         let ga_demo = FitConfig::demo();
         assert_eq!(
             (demo.stages.clone(), demo.capture.clone(), demo.avatarback.clone()),
-            (ga_demo.stages, ga_demo.capture, ga_demo.avatarback)
+            (ga_demo.stages.clone(), ga_demo.capture.clone(), ga_demo.avatarback.clone())
+        );
+        assert_eq!(demo.train.hull, ga_demo.train.hull);
+        assert_eq!(
+            (demo.train.position_lr_init, demo.train.position_lr_final, demo.train.position_lr_max_steps),
+            (ga_demo.train.position_lr_init, ga_demo.train.position_lr_final, ga_demo.train.position_lr_max_steps)
         );
     }
 

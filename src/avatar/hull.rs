@@ -6,7 +6,7 @@
 //! every view that sees it has it inside the mask). Each masked pixel of the first training timestep's views then
 //! marches its ray to the first surviving voxel: the hull's surface facing the cameras, with the pixel's colour.
 //! Surface points within `min_distance` of the head mesh are dropped (its own Gaussians cover them); a seeded sample
-//! of the rest becomes new Gaussians bound to their nearest triangle (`Avatar::add_bound_points`).
+//! of the rest becomes new Gaussians (or SurFhead surfels) bound to their nearest triangle (`Avatar::add_bound_points`).
 
 use glam::Vec3;
 use rand::seq::SliceRandom;
@@ -15,6 +15,7 @@ use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
 use super::model::Avatar;
+use super::seed_points::SeedError;
 use super::subject::Subject;
 use crate::data::point_cloud::bounds;
 use crate::splat::Camera;
@@ -96,23 +97,19 @@ pub enum Seeding {
 }
 
 /// Seeds a fresh avatar of `subject` as `cfg` says: the hull carved by the training views of the first timestep and
-/// seen from them, bound at that timestep, the sample drawn from a stream seeded by `seed`. SurFhead avatars and
-/// datasets without foreground masks (all-ones masks would carve nothing and seed the grid's edge) are skipped.
-pub fn seed_avatar(avatar: &mut Avatar, subject: &Subject, cfg: &HullConfig, seed: u64) -> Seeding {
+/// seen from them, bound at that timestep, the sample drawn from a stream seeded by `seed`, as Gaussians or as
+/// surfels, whichever the avatar is made of. Datasets without foreground masks (all-ones masks would carve nothing
+/// and seed the grid's edge) are skipped.
+pub fn seed_avatar(avatar: &mut Avatar, subject: &Subject, cfg: &HullConfig, seed: u64) -> Result<Seeding, SeedError> {
     if cfg.points == 0 {
-        return Seeding::Off;
-    }
-    if avatar.kind().is_surfhead() {
-        return Seeding::Skipped(
-            "seeding is implemented for GaussianAvatars avatars only; the SurFhead avatar starts without seeds",
-        );
+        return Ok(Seeding::Off);
     }
     if subject.train_masks.iter().all(|m| m.iter().all(|&x| x >= 1.0)) {
-        return Seeding::Skipped(
+        return Ok(Seeding::Skipped(
             "it needs foreground masks (fg_masks/); the dataset has none, so no Gaussians are seeded",
-        );
+        ));
     }
-    let Some(t0) = subject.train.iter().map(|v| v.timestep).min() else { return Seeding::Off };
+    let Some(t0) = subject.train.iter().map(|v| v.timestep).min() else { return Ok(Seeding::Off) };
     let first: Vec<(&crate::avatar::train::View, &Vec<f32>)> =
         subject.train.iter().zip(&subject.train_masks).filter(|(v, _)| v.timestep == t0).collect();
     let rgb: Vec<Vec<f32>> =
@@ -124,8 +121,8 @@ pub fn seed_avatar(avatar: &mut Avatar, subject: &Subject, cfg: &HullConfig, see
         crate::head::vertices_to_host(avatar.head.forward(&params)).into_iter().map(Vec3::from).collect();
     let points = hull_surface_points(&views, &head, cfg, &mut ChaCha8Rng::seed_from_u64(seed ^ 0x4855_4c4c));
     let seeds: Vec<(Vec3, Vec3)> = points.iter().map(|p| (p.position, p.colour)).collect();
-    avatar.add_bound_points(&seeds, cfg.voxel, t0).expect("a GaussianAvatars avatar takes seeds");
-    Seeding::Seeded(points)
+    avatar.add_bound_points(&seeds, cfg.voxel, t0)?;
+    Ok(Seeding::Seeded(points))
 }
 
 /// Surface points of the visual hull of `views` (carved by all of them, and their masked pixels marched), farther

@@ -55,10 +55,12 @@ pub fn new_trainer(ctx: &StageContext) -> anyhow::Result<Trainer> {
             .map_err(|e| {
                 anyhow::anyhow!("cannot initialise the avatar: {e} (datasets tracked with FLAME need --head-model)")
             })?;
-            match seed_avatar(&mut avatar, subject, &cfg.train.hull, cfg.seed) {
+            match seed_avatar(&mut avatar, subject, &cfg.train.hull, cfg.seed)
+                .map_err(|e| anyhow::anyhow!("[train.hull]: {e}"))?
+            {
                 Seeding::Skipped(why) => eprintln!("warning: [train.hull]: {why}"),
                 Seeding::Seeded(points) if ctx.progress => {
-                    eprintln!("reconstruct: {} Gaussians seeded on the masks' visual hull", points.len());
+                    eprintln!("reconstruct: {} primitives seeded on the masks' visual hull", points.len());
                 }
                 _ => {}
             }
