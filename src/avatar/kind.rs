@@ -70,6 +70,20 @@ impl AvatarKind {
         }
     }
 
+    /// Local rotation (w, x, y, z) a new primitive starts with: the identity for a Gaussian, the disk laid in its
+    /// face's plane for a surfel ([`INITIAL_QUATERNION`](super::surfhead::INITIAL_QUATERNION)).
+    pub fn initial_quaternion(&self) -> [f32; 4] {
+        match self {
+            AvatarKind::GaussianAvatars => [1.0, 0.0, 0.0, 0.0],
+            AvatarKind::Surfhead { .. } => super::surfhead::INITIAL_QUATERNION,
+        }
+    }
+
+    /// Whether the avatar has the blend-weight group (SurFhead with Jacobian blending).
+    pub fn blends(&self) -> bool {
+        matches!(self, AvatarKind::Surfhead { jacobian_blend: true })
+    }
+
     /// Whether the primitives are surfels.
     pub fn is_surfhead(&self) -> bool {
         matches!(self, AvatarKind::Surfhead { .. })

@@ -15,7 +15,7 @@ use super::binding::{face_frames, world_pose};
 use super::kind::AvatarKind;
 use super::optim::ParamGroup;
 use super::posed::Posed;
-use super::surfhead::{canonical_vertices, LocalSurfels, SurfheadRig, INITIAL_BLEND_LOGITS, INITIAL_QUATERNION};
+use super::surfhead::{canonical_vertices, LocalSurfels, SurfheadRig, INITIAL_BLEND_LOGITS};
 use crate::head::{FlameParams, HeadModel, HeadParams};
 use crate::splat::Gaussians;
 
@@ -141,10 +141,9 @@ impl Avatar {
         };
         let dc: Vec<f32> = (0..faces * 3).map(|_| rng.random::<f32>() / 255.0).collect();
         let rest_cols = (sh_coeffs(sh_degree) - 1) * 3;
-        let quat = if kind.is_surfhead() { INITIAL_QUATERNION } else { [1.0, 0.0, 0.0, 0.0] };
         let values = [
             Tensor::<2>::zeros([faces, 3], &device),
-            table(quat.repeat(faces), 4),
+            table(kind.initial_quaternion().repeat(faces), 4),
             Tensor::<2>::zeros([faces, kind.scale_dims()], &device),
             Tensor::<2>::full([faces, 1], initial_logit_opacity(), &device),
             table(dc, 3),
@@ -153,7 +152,7 @@ impl Avatar {
         ];
         let mut gaussians: Vec<ParamGroup> =
             GAUSSIAN_GROUPS.iter().zip(values).map(|(n, v)| ParamGroup::new(*n, v)).collect();
-        if let AvatarKind::Surfhead { jacobian_blend: true } = kind {
+        if kind.blends() {
             gaussians.push(ParamGroup::new(BLEND_WEIGHTS_GROUP, table(INITIAL_BLEND_LOGITS.repeat(faces), 4)));
         }
         let rig = match kind {

@@ -15,7 +15,7 @@ use super::binding::face_frames;
 use super::model::{group, initial_logit_opacity, Avatar, BLEND_WEIGHTS_GROUP, GAUSSIAN_GROUPS};
 use super::optim::ParamGroup;
 use super::posed::Posed;
-use super::surfhead::{canonical_vertices, INITIAL_BLEND_LOGITS, INITIAL_QUATERNION};
+use super::surfhead::{canonical_vertices, INITIAL_BLEND_LOGITS};
 use crate::data::point_cloud::nearest;
 use crate::splat::math::SH_C0;
 
@@ -66,24 +66,26 @@ impl Avatar {
         let rotations = host(frames.rotation);
         let scales = host(frames.scale);
 
-        let mut binding = self.binding().to_vec();
-        let (mut means, mut log_scales) = (Vec::new(), Vec::new());
-        for &(p, _) in points {
-            let f = nearest(&centroids, p).0;
+        let faces: Vec<usize> = points.iter().map(|&(p, _)| nearest(&centroids, p).0).collect();
+        let means = points.iter().zip(&faces).flat_map(|(&(p, _), &f)| {
             // R_f is stored row-major, so reading its 9 values as columns gives R_fᵀ: local = R_fᵀ (p − T_f) / k_f.
             let r_transposed = Mat3::from_cols_slice(&rotations[f * 9..f * 9 + 9]);
-            let local = r_transposed * (p - centroids[f]) / scales[f];
-            means.extend(local.to_array());
-            log_scales.extend([(radius / scales[f]).ln(); 3]);
-            binding.push(f as u32);
-        }
-        self.append_rows(points, means, [1.0, 0.0, 0.0, 0.0], log_scales, 3);
-        self.set_binding(binding);
+            (r_transposed * (p - centroids[f]) / scales[f]).to_array()
+        });
+        self.append_bound(points, &faces, means.collect(), radius, &scales);
         Ok(())
     }
 
-    /// SurFhead's case of [`Avatar::add_bound_points`].
+    /// SurFhead's case of [`Avatar::add_bound_points`]; on an error the avatar is left as it was.
     fn add_bound_surfels(&mut self, points: &[(Vec3, Vec3)], radius: f32, timestep: usize) -> Result<(), SeedError> {
+        let mut seeded = self.clone();
+        seeded.place_bound_surfels(points, radius, timestep)?;
+        *self = seeded;
+        Ok(())
+    }
+
+    /// Appends the surfels at their faces' centroids, poses once, then writes the local means through each one's J.
+    fn place_bound_surfels(&mut self, points: &[(Vec3, Vec3)], radius: f32, timestep: usize) -> Result<(), SeedError> {
         let params = self.head_params_at(&self.head_values(), timestep);
         let posed_centroids: Vec<Vec3> =
             host(face_frames(self.head.forward_single(&params), faces_flat(self)).centroid)
@@ -95,11 +97,7 @@ impl Avatar {
 
         let before = self.len();
         let faces: Vec<usize> = points.iter().map(|&(p, _)| nearest(&posed_centroids, p).0).collect();
-        let log_scales: Vec<f32> = faces.iter().flat_map(|&f| [(radius / scales[f]).ln(); 2]).collect();
-        let mut binding = self.binding().to_vec();
-        binding.extend(faces.iter().map(|&f| f as u32));
-        self.append_rows(points, vec![0.0; points.len() * 3], INITIAL_QUATERNION, log_scales, 2);
-        self.set_binding(binding);
+        self.append_bound(points, &faces, vec![0.0; points.len() * 3], radius, &scales);
 
         // At μ = 0 each new surfel sits at its face's posed centroid; its J is the one posing applies.
         let Posed::Surfels(posed) = self.pose_current(timestep) else {
@@ -128,31 +126,28 @@ impl Avatar {
         Ok(())
     }
 
-    /// Appends one row per point to every primitive group: the given local means, rotation and log scales
-    /// (`scale_cols` per row), opacity 0.1, SH DC from the point's colour, zero higher bands, and the initial blend
-    /// weights when the avatar has them. The binding is the caller's to extend.
-    fn append_rows(
-        &mut self,
-        points: &[(Vec3, Vec3)],
-        means: Vec<f32>,
-        quaternion: [f32; 4],
-        log_scales: Vec<f32>,
-        scale_cols: usize,
-    ) {
+    /// Appends one primitive per point, bound to its face in `faces`, to every group and the binding: the given
+    /// local means, the kind's initial rotation, log scales ln(radius/k_f) on each of the kind's scale axes (`k` the
+    /// face scales of the frame the means are in), opacity 0.1, SH DC from the point's colour, zero higher bands, and
+    /// the initial blend weights when the avatar blends.
+    fn append_bound(&mut self, points: &[(Vec3, Vec3)], faces: &[usize], means: Vec<f32>, radius: f32, k: &[f32]) {
         let device = self.head.device().clone();
+        let kind = self.kind();
         let n = points.len();
         let rows = |data: Vec<f32>, cols: usize| Tensor::<2>::from_data(TensorData::new(data, [n, cols]), &device);
+        let scale_cols = kind.scale_dims();
+        let log_scales: Vec<f32> = faces.iter().flat_map(|&f| vec![(radius / k[f]).ln(); scale_cols]).collect();
         let dc: Vec<f32> = points.iter().flat_map(|&(_, c)| ((c - Vec3::splat(0.5)) / SH_C0).to_array()).collect();
         let rest_cols = self.gaussians[group::SH_REST].value.dims()[1];
         let mut extra = vec![
             rows(means, 3),
-            rows(quaternion.repeat(n), 4),
+            rows(kind.initial_quaternion().repeat(n), 4),
             rows(log_scales, scale_cols),
             Tensor::<2>::full([n, 1], initial_logit_opacity(), &device),
             rows(dc, 3),
             Tensor::<2>::zeros([n, rest_cols], &device),
         ];
-        if self.gaussians.len() > group::BLEND_WEIGHTS {
+        if kind.blends() {
             extra.push(rows(INITIAL_BLEND_LOGITS.repeat(n), 4));
         }
         let names = GAUSSIAN_GROUPS.iter().copied().chain([BLEND_WEIGHTS_GROUP]);
@@ -160,5 +155,8 @@ impl Avatar {
             let value = Tensor::cat(vec![self.gaussians[i].value.clone(), add], 0);
             self.gaussians[i] = ParamGroup::new(name, value);
         }
+        let mut binding = self.binding().to_vec();
+        binding.extend(faces.iter().map(|&f| f as u32));
+        self.set_binding(binding);
     }
 }
