@@ -22,18 +22,16 @@ use glam::Vec3;
 
 /// Output tolerance: max |got − want| ≤ OUT_TOL × max |want| (tiny_a reaches ≤ 1.3e−6 on flex and lavapipe).
 const OUT_TOL: f32 = 1e-5;
-/// Gradient tolerance: max |got − want| ≤ GRAD_TOL × max |want| (tiny_a reaches ≤ 1.6e−6 on flex).
-const GRAD_TOL: f32 = 1e-5;
-/// Gradient tolerance on ndarray and wgpu. Measured: ndarray ≤ 4.2e-6 on tiny_c and tiny_d, wgpu (lavapipe) ≤ 3e-6
-/// on tiny_c and 1.2e-4 on tiny_d; on tiny_a both give the same deviation at the same elements (3.9e-5 on d/dws,
-/// 3.0e-4 on one backbone weight), where flex matches PanoHead to 1.6e-6. tiny_a's views are axis-aligned (yaw 0, 90,
-/// 180, no pitch), but the deviation already shows in d(planes)/dws (1.2e-4), i.e. in the StyleGAN2 backbone alone,
-/// and only once its last block (b32: up-sampling modulated conv, conv, ToRGB) is included — the first three blocks
-/// agree to 7e-7. Each primitive of that block (conv, transposed conv, FIR filter, up-sampling, clamp, lrelu) agrees
-/// between the backends to ≤ 2e-6 on random inputs, so the likely cause is an ill-conditioned gradient sum in that
-/// block (large cancelling terms) under different summation orders rather than a wrong op; the forward agrees to
-/// 2e-6 everywhere. Not yet proven.
-const GRAD_TOL_WGPU: f32 = 1e-3;
+/// Gradient tolerance: max |got − want| ≤ GRAD_TOL × max |want|. Measured, largest ratio per fixture:
+/// tiny_c ≤ 7.4e-7 (flex), 4.2e-6 (ndarray), 3e-6 (wgpu); tiny_d 1.3e-4 (flex), 1.2e-4 (wgpu); tiny_a 3.0e-4 on one
+/// backbone weight and 3.9e-5 on d/dws, at the same elements on every backend. PanoHead's own code, run in PyTorch
+/// 2.16 on another CPU, differs from the stored tiny_a d/dws by the same 3.4e-3 (3.9e-5 of the largest value) while
+/// its outputs match to 6e-6: the stored vectors carry the rounding of one summation order through ill-conditioned
+/// sums in the backbone's last block (up-sampling modulated conv, conv, ToRGB; the first three blocks agree to 7e-7).
+/// flex matched tiny_a to 1.6e-6 while its convolutions summed in PyTorch's order; they are now matrix products over
+/// im2col columns (`prior::im2col`), which `im2col_convolutions_match_burns_convolutions_with_gradients` checks
+/// against burn's convolutions to 1e-6.
+const GRAD_TOL: f32 = 1e-3;
 
 const FIXTURE_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/panohead");
 
@@ -188,7 +186,7 @@ fn fixture_forward_and_gradients_match_on_ndarray() {
     let device = Device::ndarray();
     for f in fixtures() {
         forward_matches(&f, &device);
-        gradients_match(&f, &device.clone().autodiff(), GRAD_TOL_WGPU);
+        gradients_match(&f, &device.clone().autodiff(), GRAD_TOL);
     }
 }
 
@@ -248,7 +246,7 @@ fn fixture_forward_and_gradients_match_on_wgpu() {
     let Some(device) = avatarback::device::wgpu_for_tests() else { return };
     for f in fixtures() {
         forward_matches(&f, &device);
-        gradients_match(&f, &device.clone().autodiff(), GRAD_TOL_WGPU);
+        gradients_match(&f, &device.clone().autodiff(), GRAD_TOL);
     }
 }
 
@@ -320,7 +318,9 @@ fn transposed_conv_channel_chunks_equal_one_piece() {
     let w = Tensor::<4>::random([64, 1, 3, 3], burn::tensor::Distribution::Normal(0.0, 1.0), &device);
     const { assert!(64 * 513 * 513 * 4 > CONV_CHUNK_BYTES) };
     let whole = host(conv_up2_chunked(x.clone(), w.clone(), &filter, usize::MAX));
-    assert_eq!(host(conv_up2(x.clone(), w.clone(), &filter)), whole, "real chunk limit");
+    assert_eq!(host(conv_up2_chunked(x.clone(), w.clone(), &filter, CONV_CHUNK_BYTES)), whole, "real chunk limit");
+    // The CPU layers take the im2col path for this size: the same sums in another order.
+    assert_close("im2col conv_up2 vs transposed conv", &host(conv_up2(x.clone(), w.clone(), &filter)), &whole, 1e-6);
     // Unequal tails: 5 channels in pieces of 2, 2, 1.
     let w5 = w.narrow(0, 0, 5);
     let small = host(conv_up2_chunked(x.clone(), w5.clone(), &filter, usize::MAX));

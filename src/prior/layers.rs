@@ -9,6 +9,8 @@
 //! decomposition StyleGAN2's `conv2d_resample` uses; the image path's `upsample2d` is one grouped transposed
 //! convolution with the filter.
 
+use super::im2col::conv::{self as columns, columns_of};
+use super::im2col::use_columns;
 use burn::module::Param;
 use burn::prelude::*;
 use burn::tensor::activation::leaky_relu;
@@ -208,6 +210,9 @@ pub fn modulate_inputs(x: Tensor<4>, styles: &Tensor<2>) -> Tensor<4> {
 /// Cross-correlation with "same" zero padding (odd kernels).
 pub fn conv_same(x: Tensor<4>, weight: Tensor<4>) -> Tensor<4> {
     let k = weight.dims()[2];
+    if use_columns(&x.device(), columns_of(&x, k, k / 2, 1)) {
+        return columns::dense(x, weight, k / 2, 1);
+    }
     conv2d(x, weight, None, ConvOptions::new([1, 1], [k / 2, k / 2], [1, 1], 1))
 }
 
@@ -218,6 +223,13 @@ pub fn conv_same(x: Tensor<4>, weight: Tensor<4>) -> Tensor<4> {
 /// Output channels are therefore convolved in groups whose transposed output stays under [`CONV_CHUNK_BYTES`]; each
 /// output channel depends only on its own filters, so the groups concatenate to the same result.
 pub fn conv_up2(x: Tensor<4>, weight: Tensor<4>, filter: &Tensor<2>) -> Tensor<4> {
+    let k = weight.dims()[2];
+    if use_columns(&x.device(), columns_of(&x, k, k - 1, 2)) {
+        // The transposed convolution is the cross-correlation of the zero-inserted input, padded by k − 1, with the
+        // spatially flipped kernel.
+        let y = columns::dense(x, weight.flip([2, 3]), k - 1, 2);
+        return fir_filter(y, filter, (5 - k) / 2);
+    }
     conv_up2_chunked(x, weight, filter, CONV_CHUNK_BYTES)
 }
 
@@ -270,11 +282,7 @@ pub fn clamp_opt(x: Tensor<4>, clamp: Option<f32>) -> Tensor<4> {
     }
 }
 
-/// Numerically stable softplus log(1 + eˣ) (PyTorch's threshold 20 is within f32 rounding of this).
-pub fn softplus<const D: usize>(x: Tensor<D>) -> Tensor<D> {
-    let relu = x.clone().clamp_min(0.0);
-    relu + x.abs().neg().exp().log1p()
-}
+pub use super::softplus::softplus;
 
 /// x / √(mean(x², dim 1) + 1e-8) for x [N, F].
 pub fn normalize_2nd_moment(x: Tensor<2>) -> Tensor<2> {

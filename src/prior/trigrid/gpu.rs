@@ -13,13 +13,13 @@ use burn::tensor::DType;
 use cubecl::server::Handle;
 use cubecl::CubeDim;
 
-use super::trigrid::{host_backward, host_forward, GridDims, TrigridOps};
+use super::{host_backward, host_forward, GridDims, TrigridOps};
 use crate::wgsl::{groups_1d, launch, tensor_like, upload, upload_uniform, wgsl_uniform, WgslPass, F32, WG};
 
-const COMMON: &str = include_str!("../../shaders/prior_trigrid_common.wgsl");
-const FORWARD: &str = include_str!("../../shaders/prior_trigrid_forward.wgsl");
-const BACKWARD_PLANES: &str = include_str!("../../shaders/prior_trigrid_backward_planes.wgsl");
-const BACKWARD_COORDS: &str = include_str!("../../shaders/prior_trigrid_backward_coords.wgsl");
+const COMMON: &str = include_str!("../../../shaders/prior_trigrid_common.wgsl");
+const FORWARD: &str = include_str!("../../../shaders/prior_trigrid_forward.wgsl");
+const BACKWARD_PLANES: &str = include_str!("../../../shaders/prior_trigrid_backward_planes.wgsl");
+const BACKWARD_COORDS: &str = include_str!("../../../shaders/prior_trigrid_backward_coords.wgsl");
 
 wgsl_uniform! {
     /// Sizes of one call (`struct TrigridInfo` in prior_trigrid_common.wgsl): planes [n·3, c, d, h, w], coords

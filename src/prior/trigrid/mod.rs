@@ -18,8 +18,9 @@
 
 use burn::backend::{backend_extension, tensor::FloatTensor, Dispatch, TensorMetadata};
 use burn::prelude::*;
-use burn::tensor::TensorData;
-use rayon::prelude::*;
+
+mod gpu;
+mod host;
 
 /// The three projections (grid order W, H, D) as indices into (x, y, z).
 pub const PLANE_AXES: [[usize; 3]; 3] = [[0, 1, 2], [0, 2, 1], [1, 2, 0]];
@@ -70,181 +71,8 @@ impl GridDims {
     }
 }
 
-/// One trilinear corner: flat voxel index (within a plane, without channel) and weight, plus the weight's partial
-/// derivatives with respect to the continuous indices (i_w, i_h, i_d).
-#[derive(Debug, Clone, Copy)]
-struct Corner {
-    voxel: usize,
-    weight: f32,
-    dweight: [f32; 3],
-}
-
-/// The up-to-8 in-range corners of grid point g (grid order W, H, D), align_corners = false.
-fn corners(g: [f32; 3], dims: &GridDims, out: &mut Vec<Corner>) {
-    out.clear();
-    let sizes = [dims.w, dims.h, dims.d];
-    let mut base = [0i64; 3];
-    let mut frac = [0f32; 3];
-    for a in 0..3 {
-        let i = ((g[a] + 1.0) * sizes[a] as f32 - 1.0) * 0.5;
-        let f = i.floor();
-        base[a] = f as i64;
-        frac[a] = i - f;
-    }
-    if !frac.iter().all(|f| f.is_finite()) {
-        return;
-    }
-    for corner in 0..8 {
-        let off = [corner & 1, (corner >> 1) & 1, (corner >> 2) & 1];
-        let mut idx = [0usize; 3];
-        let mut inside = true;
-        let mut fw = [0f32; 3];
-        let mut dfw = [0f32; 3];
-        for a in 0..3 {
-            let i = base[a] + off[a] as i64;
-            inside &= i >= 0 && i < sizes[a] as i64;
-            idx[a] = i.max(0) as usize;
-            fw[a] = if off[a] == 1 { frac[a] } else { 1.0 - frac[a] };
-            dfw[a] = if off[a] == 1 { 1.0 } else { -1.0 };
-        }
-        if !inside {
-            continue;
-        }
-        let voxel = (idx[2] * dims.h + idx[1]) * dims.w + idx[0];
-        let weight = fw[0] * fw[1] * fw[2];
-        let dweight = [dfw[0] * fw[1] * fw[2], fw[0] * dfw[1] * fw[2], fw[0] * fw[1] * dfw[2]];
-        out.push(Corner { voxel, weight, dweight });
-    }
-}
-
-/// Projects point p (x, y, z) onto plane `k` in grid order.
-fn project(p: [f32; 3], k: usize) -> [f32; 3] {
-    let a = PLANE_AXES[k];
-    [p[a[0]], p[a[1]], p[a[2]]]
-}
-
-/// Planes [N·3, C, V] → channels-last [N·3, V, C] (V = D·H·W).
-fn to_channels_last(planes: &[f32], np: usize, c: usize, v: usize) -> Vec<f32> {
-    let mut out = vec![0.0f32; planes.len()];
-    out.par_chunks_mut(v * c).enumerate().for_each(|(p, dst)| {
-        let src = &planes[p * c * v..(p + 1) * c * v];
-        for ch in 0..c {
-            for vox in 0..v {
-                dst[vox * c + ch] = src[ch * v + vox];
-            }
-        }
-    });
-    let _ = np;
-    out
-}
-
-/// Channels-last [N·3, V, C] → [N·3, C, V].
-fn from_channels_last(cl: &[f32], c: usize, v: usize) -> Vec<f32> {
-    let mut out = vec![0.0f32; cl.len()];
-    out.par_chunks_mut(v * c).enumerate().for_each(|(p, dst)| {
-        let src = &cl[p * c * v..(p + 1) * c * v];
-        for vox in 0..v {
-            for ch in 0..c {
-                dst[ch * v + vox] = src[vox * c + ch];
-            }
-        }
-    });
-    out
-}
-
-/// CPU forward on host slices: planes [N·3, C, D, H, W], coords [N, M, 3] → [N, M, C].
-pub fn forward_host(planes: &[f32], coords: &[f32], dims: GridDims) -> Vec<f32> {
-    let GridDims { n, c, d, h, w, m } = dims;
-    let v = d * h * w;
-    let cl = to_channels_last(planes, n * 3, c, v);
-    let mut out = vec![0.0f32; n * m * c];
-    out.par_chunks_mut(c).enumerate().for_each_init(Vec::new, |scratch, (pt, dst)| {
-        let b = pt / m;
-        let p = [coords[pt * 3], coords[pt * 3 + 1], coords[pt * 3 + 2]];
-        for k in 0..3 {
-            let plane = &cl[(b * 3 + k) * v * c..(b * 3 + k + 1) * v * c];
-            corners(project(p, k), &dims, scratch);
-            for cr in scratch.iter() {
-                let src = &plane[cr.voxel * c..(cr.voxel + 1) * c];
-                for (o, s) in dst.iter_mut().zip(src) {
-                    *o += cr.weight * s;
-                }
-            }
-        }
-        for o in dst.iter_mut() {
-            *o /= 3.0;
-        }
-    });
-    out
-}
-
-/// CPU backward on host slices: (d planes [N·3, C, D, H, W], d coords [N, M, 3]).
-pub fn backward_host(planes: &[f32], coords: &[f32], grad: &[f32], dims: GridDims) -> (Vec<f32>, Vec<f32>) {
-    let GridDims { n, c, d, h, w, m } = dims;
-    let v = d * h * w;
-    let cl = to_channels_last(planes, n * 3, c, v);
-    let scale = [w as f32 * 0.5, h as f32 * 0.5, d as f32 * 0.5];
-    // d planes: one task per (batch, plane), each owning its slice of the channels-last gradient.
-    let mut gcl = vec![0.0f32; n * 3 * v * c];
-    gcl.par_chunks_mut(v * c).enumerate().for_each(|(bp, dst)| {
-        let (b, k) = (bp / 3, bp % 3);
-        let mut scratch = Vec::new();
-        for j in 0..m {
-            let pt = b * m + j;
-            let p = [coords[pt * 3], coords[pt * 3 + 1], coords[pt * 3 + 2]];
-            let g = &grad[pt * c..(pt + 1) * c];
-            corners(project(p, k), &dims, &mut scratch);
-            for cr in &scratch {
-                let wgt = cr.weight / 3.0;
-                let cell = &mut dst[cr.voxel * c..(cr.voxel + 1) * c];
-                for (o, gi) in cell.iter_mut().zip(g) {
-                    *o += wgt * gi;
-                }
-            }
-        }
-    });
-    // d coords: per point, chain the corner-weight derivatives through the index scaling and the projection.
-    let mut gcoords = vec![0.0f32; n * m * 3];
-    gcoords.par_chunks_mut(3).enumerate().for_each_init(Vec::new, |scratch, (pt, dst)| {
-        let b = pt / m;
-        let p = [coords[pt * 3], coords[pt * 3 + 1], coords[pt * 3 + 2]];
-        let g = &grad[pt * c..(pt + 1) * c];
-        for k in 0..3 {
-            let plane = &cl[(b * 3 + k) * v * c..(b * 3 + k + 1) * v * c];
-            corners(project(p, k), &dims, scratch);
-            let mut dg = [0.0f32; 3];
-            for cr in scratch.iter() {
-                let src = &plane[cr.voxel * c..(cr.voxel + 1) * c];
-                let dot: f32 = src.iter().zip(g).map(|(s, gi)| s * gi).sum();
-                for a in 0..3 {
-                    dg[a] += cr.dweight[a] * dot;
-                }
-            }
-            for a in 0..3 {
-                dst[PLANE_AXES[k][a]] += dg[a] * scale[a] / 3.0;
-            }
-        }
-    });
-    (from_channels_last(&gcl, c, v), gcoords)
-}
-
-/// Reads a backend tensor to the host as f32.
-pub(crate) fn read_host<B: burn::backend::Backend>(t: FloatTensor<B>) -> (Vec<usize>, Vec<f32>) {
-    let shape = t.shape().to_vec();
-    let data = burn::tensor::try_read_sync(B::float_into_data(t))
-        .expect("synchronous read-back is supported on native platforms")
-        .expect("tensor read-back failed");
-    (shape, data.convert::<f32>().try_into_vec::<f32>().expect("f32 data"))
-}
-
-/// Uploads host f32 values as a backend tensor.
-pub(crate) fn write_host<B: burn::backend::Backend>(
-    data: Vec<f32>,
-    shape: Vec<usize>,
-    device: &burn::backend::tensor::Device<B>,
-) -> FloatTensor<B> {
-    B::float_from_data(TensorData::new(data, shape), device)
-}
+pub(crate) use super::host_op::{constant_output, read_host, write_host};
+pub use host::{backward_host, forward_host};
 
 /// The host implementation for any backend (flex, ndarray; wgpu falls back to it only in tests of the fallback).
 pub(crate) fn host_forward<B: burn::backend::Backend>(
@@ -348,22 +176,5 @@ impl<B: TrigridOps, C: CheckpointStrategy> TrigridOps for Autodiff<B, C> {
         let (g, _) = grad.into_parts();
         let (gp, gc) = B::trigrid_sample_backward(p, c, g);
         (constant_output::<B, C>(gp_guard, gp), constant_output::<B, C>(gc_guard, gc))
-    }
-}
-
-/// Wraps a primitive as an autodiff tensor whose backward propagates nothing.
-fn constant_output<B: burn::backend::Backend, C: CheckpointStrategy>(
-    guard: burn::backend::autodiff::ops::NodeGuard,
-    out: FloatTensor<B>,
-) -> FloatTensor<Autodiff<B, C>> {
-    #[derive(Debug)]
-    struct NoBackward;
-    impl<B: burn::backend::Backend> Backward<B, 1> for NoBackward {
-        type State = ();
-        fn backward(self, _ops: Ops<Self::State, 1>, _grads: &mut Gradients, _c: &mut Checkpointer) {}
-    }
-    match NoBackward.prepare::<C>([guard]).compute_bound().stateful() {
-        OpsKind::Tracked(prep) => prep.finish((), out),
-        OpsKind::UnTracked(prep) => prep.finish(out),
     }
 }

@@ -1,0 +1,167 @@
+//! The generator's elementwise and layout ops: softplus (one op with a hand-written backward) and the im2col
+//! columns behind the CPU convolutions, each against an independent computation, on the CPU and on wgpu.
+
+use avatarback::prior::im2col::{conv::dense, im2col};
+use avatarback::prior::softplus::softplus;
+use burn::prelude::*;
+use burn::tensor::module::{conv2d, conv_transpose2d};
+use burn::tensor::ops::{ConvOptions, ConvTransposeOptions};
+use burn::tensor::{Distribution, TensorData};
+
+fn host<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+    t.into_data().convert::<f32>().try_into_vec::<f32>().unwrap()
+}
+
+/// Asserts max |got − want| ≤ tol × max(max |want|, 1e-12).
+fn assert_close(name: &str, got: &[f32], want: &[f32], tol: f32) {
+    assert_eq!(got.len(), want.len(), "{name}: length");
+    let scale = want.iter().fold(0.0f32, |m, v| m.max(v.abs())).max(1e-12);
+    let err = got.iter().zip(want).map(|(g, w)| (g - w).abs()).fold(0.0f32, f32::max);
+    assert!(err <= tol * scale, "{name}: max abs error {err:e} exceeds {tol:e} × {scale:e}");
+}
+
+/// Inputs spanning both tails, the kink region and exact zero.
+fn softplus_inputs() -> Vec<f32> {
+    (-60..=60).map(|i| i as f32 * 0.37).chain([0.0, 1e-6, -1e-6, 30.0, -95.0]).collect()
+}
+
+#[test]
+fn softplus_and_its_gradient_match_the_f64_formulas() {
+    let device = Device::flex().autodiff();
+    let xs = softplus_inputs();
+    let x = Tensor::<1>::from_data(TensorData::new(xs.clone(), [xs.len()]), &device).require_grad();
+    let y = softplus(x.clone());
+    let grads = (y.clone() * y.clone()).sum().backward();
+    let want: Vec<f32> =
+        xs.iter().map(|&v| (v as f64).max(0.0) + (-(v as f64).abs()).exp().ln_1p()).map(|v| v as f32).collect();
+    let got = host(y.inner());
+    for ((g, w), v) in got.iter().zip(&want).zip(&xs) {
+        assert!((g - w).abs() <= 4e-7 * w.abs().max(1e-30), "softplus({v}) = {g}, want {w}");
+    }
+    // d(Σ y²)/dx = 2 y σ(x).
+    let dx = host(x.grad(&grads).unwrap());
+    for ((d, w), v) in dx.iter().zip(&want).zip(&xs) {
+        let want = 2.0 * *w as f64 / (1.0 + (-(*v as f64)).exp());
+        assert!((*d as f64 - want).abs() <= 1e-6 * want.abs().max(1e-30), "d at {v}: {d} vs {want}");
+    }
+}
+
+#[test]
+fn softplus_gradient_matches_finite_differences() {
+    let device = Device::flex().autodiff();
+    let xs: Vec<f32> = (-20..=20).map(|i| i as f32 * 0.31 + 0.05).collect();
+    let x = Tensor::<1>::from_data(TensorData::new(xs.clone(), [xs.len()]), &device).require_grad();
+    let dx = host(x.grad(&softplus(x.clone()).sum().backward()).unwrap());
+    let cpu = Device::flex();
+    let f = |v: f32| host(softplus(Tensor::<1>::from_data(TensorData::new(vec![v], [1]), &cpu)))[0] as f64;
+    for (d, &v) in dx.iter().zip(&xs) {
+        let h = 1e-2f32;
+        let fd = (f(v + h) - f(v - h)) / (2.0 * h as f64);
+        assert!((*d as f64 - fd).abs() < 2e-4, "at {v}: {d} vs {fd}");
+    }
+}
+
+#[test]
+fn softplus_on_wgpu_matches_the_cpu_and_propagates_nan() {
+    let Some(gpu) = avatarback::device::wgpu_for_tests() else { return };
+    let xs = softplus_inputs();
+    let grad: Vec<f32> = xs.iter().map(|v| (v * 0.7).cos()).collect();
+    let run = |device: &Device| {
+        let device = device.clone().autodiff();
+        let x = Tensor::<1>::from_data(TensorData::new(xs.clone(), [xs.len()]), &device).require_grad();
+        let r = Tensor::<1>::from_data(TensorData::new(grad.clone(), [grad.len()]), &device);
+        let y = softplus(x.clone());
+        let g = (y.clone() * r).sum().backward();
+        (host(y.inner()), host(x.grad(&g).unwrap()))
+    };
+    let (cy, cg) = run(&Device::flex());
+    let (gy, gg) = run(&gpu);
+    assert_close("wgpu softplus", &gy, &cy, 1e-6);
+    assert_close("wgpu softplus gradient", &gg, &cg, 1e-6);
+    let nan = Tensor::<1>::from_data(TensorData::new(vec![f32::NAN, 1.0], [2]), &gpu);
+    let out = host(softplus(nan));
+    assert!(out[0].is_nan() && out[1].is_finite());
+    let nan = Tensor::<1>::from_data(TensorData::new(vec![f32::NAN, 1.0], [2]), &Device::flex());
+    assert!(host(softplus(nan))[0].is_nan());
+}
+
+#[test]
+fn im2col_columns_are_the_zero_inserted_padded_windows() {
+    // Hand-built reference: x̃ = x with stride − 1 zeros between samples, padded by pad; column (c, t, o) = x̃ at
+    // o + t (row-major taps and positions).
+    let device = Device::flex();
+    let (n, c, h, w) = (2, 3, 4, 5);
+    let xs: Vec<f32> = (0..n * c * h * w).map(|i| i as f32 * 0.25 - 3.0).collect();
+    let x = Tensor::<4>::from_data(TensorData::new(xs.clone(), [n, c, h, w]), &device);
+    for (k, pad, stride) in [(3usize, 1usize, 1usize), (3, 2, 2), (4, 2, 2), (1, 0, 1), (2, 0, 3)] {
+        let dil = |s: usize| (s - 1) * stride + 1;
+        let (hh, ww) = (dil(h) + 2 * pad, dil(w) + 2 * pad);
+        let (oh, ow) = (hh + 1 - k, ww + 1 - k);
+        let padded = |b: usize, ch: usize, y: usize, xx: usize| -> f32 {
+            let (y, xx) = (y as i64 - pad as i64, xx as i64 - pad as i64);
+            if y < 0 || xx < 0 || y % stride as i64 != 0 || xx % stride as i64 != 0 {
+                return 0.0;
+            }
+            let (iy, ix) = (y as usize / stride, xx as usize / stride);
+            if iy >= h || ix >= w {
+                0.0
+            } else {
+                xs[((b * c + ch) * h + iy) * w + ix]
+            }
+        };
+        let mut want = Vec::new();
+        for b in 0..n {
+            for ch in 0..c {
+                for ty in 0..k {
+                    for tx in 0..k {
+                        for oy in 0..oh {
+                            for ox in 0..ow {
+                                want.push(padded(b, ch, oy + ty, ox + tx));
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        let got = im2col(x.clone(), k, pad, stride);
+        assert_eq!(got.dims(), [n, c, k * k, oh * ow], "k {k} pad {pad} stride {stride}");
+        assert_eq!(host(got), want, "k {k} pad {pad} stride {stride}");
+        if let Some(gpu) = avatarback::device::wgpu_for_tests() {
+            let xg = Tensor::<4>::from_data(TensorData::new(xs.clone(), [n, c, h, w]), &gpu);
+            assert_eq!(host(im2col(xg, k, pad, stride)), want, "wgpu, k {k} pad {pad} stride {stride}");
+        }
+    }
+}
+
+/// The im2col convolutions (what the CPU layers run) against burn's own conv2d and conv_transpose2d, forward and
+/// every gradient, with padding, several channels, batch 2 and the ×2 zero insertion.
+#[test]
+fn im2col_convolutions_match_burns_convolutions_with_gradients() {
+    let device = Device::flex().autodiff();
+    let rand = |s: [usize; 4]| Tensor::<4>::random(s, Distribution::Normal(0.0, 1.0), &device);
+    for (k, cin, cout, h, w) in [(3usize, 5usize, 4usize, 7usize, 6usize), (1, 3, 2, 5, 5), (3, 2, 3, 1, 4)] {
+        let (x, wt, r) =
+            (rand([2, cin, h, w]).require_grad(), rand([cout, cin, k, k]).require_grad(), rand([2, cout, h, w]));
+        let ours = dense(x.clone(), wt.clone(), k / 2, 1);
+        let theirs = conv2d(x.clone(), wt.clone(), None, ConvOptions::new([1, 1], [k / 2, k / 2], [1, 1], 1));
+        assert_close("dense forward", &host(ours.clone()), &host(theirs.clone()), 1e-6);
+        let (go, gt) = ((ours * r.clone()).sum().backward(), (theirs * r).sum().backward());
+        assert_close("dense d x", &host(x.grad(&go).unwrap()), &host(x.grad(&gt).unwrap()), 1e-6);
+        assert_close("dense d weight", &host(wt.grad(&go).unwrap()), &host(wt.grad(&gt).unwrap()), 1e-6);
+        // ×2 transposed convolution = the zero-inserted input, padded by k − 1, with the flipped kernel.
+        let (oh, ow) = (2 * h + k - 2, 2 * w + k - 2);
+        let r = rand([2, cout, oh, ow]);
+        let ours = dense(x.clone(), wt.clone().flip([2, 3]), k - 1, 2);
+        let theirs = conv_transpose2d(
+            x.clone(),
+            wt.clone().swap_dims(0, 1),
+            None,
+            ConvTransposeOptions::new([2, 2], [0, 0], [0, 0], [1, 1], 1),
+        );
+        assert_eq!(ours.dims(), [2, cout, oh, ow]);
+        assert_close("transposed forward", &host(ours.clone()), &host(theirs.clone()), 1e-6);
+        let (go, gt) = ((ours * r.clone()).sum().backward(), (theirs * r).sum().backward());
+        assert_close("transposed d x", &host(x.grad(&go).unwrap()), &host(x.grad(&gt).unwrap()), 1e-6);
+        assert_close("transposed d weight", &host(wt.grad(&go).unwrap()), &host(wt.grad(&gt).unwrap()), 1e-6);
+    }
+}
