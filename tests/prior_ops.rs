@@ -165,3 +165,80 @@ fn im2col_convolutions_match_burns_convolutions_with_gradients() {
         assert_close("transposed d weight", &host(wt.grad(&go).unwrap()), &host(wt.grad(&gt).unwrap()), 1e-6);
     }
 }
+
+/// Forward and gradients of `f` and `g` (the fused op and the composed burn ops) at the same random inputs.
+fn fused_matches_composed<F, G>(name: &str, shapes: &[Vec<usize>], fused: F, composed: G, tol: f32)
+where
+    F: Fn(&[Tensor<2>]) -> Tensor<2>,
+    G: Fn(&[Tensor<2>]) -> Tensor<2>,
+{
+    let device = Device::flex().autodiff();
+    let inputs: Vec<Tensor<2>> = shapes
+        .iter()
+        .map(|s| Tensor::<2>::random([s[0], s[1]], Distribution::Normal(0.0, 1.0), &device).require_grad())
+        .collect();
+    let (a, b) = (fused(&inputs), composed(&inputs));
+    let r = Tensor::<2>::random(a.dims(), Distribution::Normal(0.0, 1.0), &device);
+    assert_close(&format!("{name} forward"), &host(a.clone().inner()), &host(b.clone().inner()), tol);
+    let (ga, gb) = ((a * r.clone()).sum().backward(), (b * r).sum().backward());
+    for (i, x) in inputs.iter().enumerate() {
+        let (u, v) = (x.grad(&ga), x.grad(&gb));
+        match (u, v) {
+            (Some(u), Some(v)) => assert_close(&format!("{name} d input {i}"), &host(u), &host(v), tol),
+            (None, None) => {}
+            _ => panic!("{name}: input {i} has a gradient on one side only"),
+        }
+    }
+}
+
+#[test]
+fn decoder_mlp_op_matches_the_composed_layers() {
+    use avatarback::prior::mlp::decoder_mlp;
+    // 2500 samples: more than one row block, with a partial last one.
+    let (m, c, h, k) = (2500, 16, 64, 33);
+    let gains = [0.25, 1.0, 0.125, 0.5];
+    let shapes = [vec![m, c], vec![h, c], vec![1, h], vec![k, h], vec![1, k]];
+    let fused = |t: &[Tensor<2>]| {
+        let v = |i: usize| t[i].clone().reshape([t[i].dims()[1]]);
+        decoder_mlp(t[0].clone(), t[1].clone(), v(2), t[3].clone(), v(4), gains)
+    };
+    let composed = |t: &[Tensor<2>]| {
+        let layer = |x: Tensor<2>, w: &Tensor<2>, b: &Tensor<2>, gw: f32, gb: f32| {
+            x.matmul(w.clone().mul_scalar(gw).transpose()) + b.clone().mul_scalar(gb)
+        };
+        let hidden = softplus(layer(t[0].clone(), &t[1], &t[2], gains[0], gains[1]));
+        layer(hidden, &t[3], &t[4], gains[2], gains[3])
+    };
+    fused_matches_composed("decoder MLP", &shapes, fused, composed, 2e-6);
+}
+
+#[test]
+fn modconv_epilogue_op_matches_the_composed_ops() {
+    use avatarback::prior::epilogue::modconv_epilogue;
+    use burn::tensor::activation::leaky_relu;
+    let (n, c, h, w) = (2, 3, 5, 4);
+    for per_sample in [false, true] {
+        let nn = if per_sample { n } else { 1 };
+        // Inputs as 2-D tensors: x [N·C, H·W], demod [N, C], noise [Nn, H·W], strength [1, 1], bias [1, C].
+        let shapes = [vec![n * c, h * w], vec![n, c], vec![nn, h * w], vec![1, 1], vec![1, c]];
+        let fused = |t: &[Tensor<2>]| {
+            let noise = t[2].clone().detach().reshape([nn, 1, h, w]);
+            let y = modconv_epilogue(
+                t[0].clone().reshape([n, c, h, w]),
+                t[1].clone(),
+                noise,
+                t[3].clone().reshape([1]),
+                t[4].clone().reshape([c]),
+            );
+            y.reshape([n * c, h * w])
+        };
+        let composed = |t: &[Tensor<2>]| {
+            let x = t[0].clone().reshape([n, c, h, w]) * t[1].clone().reshape([n, c, 1, 1]);
+            let x = x + t[2].clone().detach().reshape([nn, 1, h, w]) * t[3].clone().reshape([1, 1, 1, 1]);
+            let x = x + t[4].clone().reshape([1, c, 1, 1]);
+            leaky_relu(x, 0.2).mul_scalar(std::f32::consts::SQRT_2).reshape([n * c, h * w])
+        };
+        // The strength gradient is a sum over every element with cancellation: 1e-5 of its size.
+        fused_matches_composed(&format!("epilogue (noise per sample: {per_sample})"), &shapes, fused, composed, 1e-5);
+    }
+}

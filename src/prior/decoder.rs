@@ -6,7 +6,9 @@
 
 use burn::prelude::*;
 
+use super::im2col::use_columns;
 use super::layers::{softplus, EqLinear, Loader};
+use super::mlp::decoder_mlp;
 use anyhow::Result;
 
 /// The two-layer decoder MLP.
@@ -30,8 +32,14 @@ impl Decoder {
     /// Mean features [N, M, C] → (density [N, M, 1], features [N, M, C_out − 1]).
     pub fn forward(&self, features: Tensor<3>) -> (Tensor<3>, Tensor<3>) {
         let [n, m, c] = features.dims();
-        let h = softplus(self.fc0.forward(features.reshape([n * m, c])));
-        let out = self.fc1.forward(h);
+        let x = features.reshape([n * m, c]);
+        let out = if use_columns(&x.device(), 0) {
+            let (a, b) = (&self.fc0, &self.fc1);
+            let gains = [a.weight_gain, a.bias_gain, b.weight_gain, b.bias_gain];
+            decoder_mlp(x, a.weight.val(), a.bias.val(), b.weight.val(), b.bias.val(), gains)
+        } else {
+            self.fc1.forward(softplus(self.fc0.forward(x)))
+        };
         let k = out.dims()[1];
         let out = out.reshape([n, m, k]);
         (out.clone().narrow(2, 0, 1), out.narrow(2, 1, k - 1))

@@ -9,6 +9,7 @@
 //! decomposition StyleGAN2's `conv2d_resample` uses; the image path's `upsample2d` is one grouped transposed
 //! convolution with the filter.
 
+use super::epilogue::modconv_epilogue;
 use super::im2col::conv::{self as columns, columns_of};
 use super::im2col::use_columns;
 use burn::module::Param;
@@ -137,10 +138,26 @@ impl SynthesisLayer {
         let x = modulate_inputs(x, &styles);
         let x = if self.up { conv_up2(x, weight, &self.resample_filter) } else { conv_same(x, weight) };
         let [n, c, h, wd] = x.dims();
+        if let Some(noise) = self.fused_noise(&x, noise, [n, h, wd]) {
+            return modconv_epilogue(x, dcoefs, noise, self.noise_strength.val(), self.bias.val());
+        }
         let x = x * dcoefs.reshape([n, c, 1, 1]);
         let x = self.add_noise(x, noise, [n, h, wd]);
         let x = x + self.bias.val().reshape([1, c, 1, 1]);
         clamp_opt(leaky_relu(x, 0.2).mul_scalar(SQRT_2), self.conv_clamp)
+    }
+
+    /// The noise image for the fused epilogue ([`modconv_epilogue`]), when it applies: CPU backends, no output
+    /// clamp, and a noise image (constant or random).
+    fn fused_noise(&self, x: &Tensor<4>, mode: NoiseMode, [n, h, w]: [usize; 3]) -> Option<Tensor<4>> {
+        if self.conv_clamp.is_some() || !use_columns(&x.device(), 0) {
+            return None;
+        }
+        match mode {
+            NoiseMode::None => None,
+            NoiseMode::Const => Some(self.noise_const.clone().reshape([1, 1, h, w])),
+            NoiseMode::Random => Some(Tensor::<4>::random([n, 1, h, w], Distribution::Normal(0.0, 1.0), &x.device())),
+        }
     }
 
     fn add_noise(&self, x: Tensor<4>, mode: NoiseMode, [n, h, w]: [usize; 3]) -> Tensor<4> {

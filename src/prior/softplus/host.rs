@@ -104,6 +104,28 @@ fn has_avx2() -> bool {
     }
 }
 
+/// softplus of every element of `x` into `out`, on this thread (the AVX2 loop where the CPU has it).
+pub fn forward_into(out: &mut [f32], x: &[f32]) {
+    #[cfg(target_arch = "x86_64")]
+    if has_avx2() {
+        // SAFETY: AVX2 was detected on this CPU.
+        unsafe { forward_slice_avx2(out, x) };
+        return;
+    }
+    forward_slice(out, x);
+}
+
+/// g·σ(x) for every element, on this thread.
+pub fn backward_into(out: &mut [f32], x: &[f32], g: &[f32]) {
+    #[cfg(target_arch = "x86_64")]
+    if has_avx2() {
+        // SAFETY: AVX2 was detected on this CPU.
+        unsafe { backward_slice_avx2(out, x, g) };
+        return;
+    }
+    backward_slice(out, x, g);
+}
+
 /// softplus of every element.
 pub fn forward(x: &[f32]) -> Vec<f32> {
     let mut out = vec![0.0f32; x.len()];

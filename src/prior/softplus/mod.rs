@@ -4,7 +4,7 @@
 //! Composed from burn primitives, softplus = relu(x) + log1p(e^{−|x|}) is five passes forward and as many backward,
 //! each with its own buffer and autodiff node, and the scalar `expf`/`log1pf` calls dominated a profile of the
 //! generator. As a `#[backend_extension]` op it is one pass each way: the CPU arm ([`host`]) uses a vectorisable
-//! exponential and log1p series (a few ulp of f32), the wgpu arm ([`gpu`]) one WGSL pass per direction, and the
+//! exponential and log1p series (a few ulp of f32), the wgpu arm (`gpu.rs`) one WGSL pass per direction, and the
 //! `Autodiff` arm saves the input and multiplies the gradient by σ(x), the derivative of softplus.
 
 // burn-ndarray is deprecated upstream; the design keeps it selectable, so its backend is named here on purpose.

@@ -122,7 +122,7 @@ fn transpose_each(src: &[f32], rows: usize, cols: usize) -> Vec<f32> {
     out
 }
 
-/// Mean over the three planes of the trilinear samples of one point, added into `dst` [C].
+/// Mean over the three planes of the trilinear samples of one point, added into `dst` \[C\].
 #[inline(always)]
 fn sample_point(cl: &[f32], p: [f32; 3], b: usize, dims: &GridDims, dst: &mut [f32]) {
     let (c, v) = (dims.c, dims.d * dims.h * dims.w);

@@ -1,0 +1,172 @@
+//! The CPU arm of the decoder MLP: blocked `sgemm` (matrixmultiply) on row blocks of the samples in parallel,
+//! softplus from the vectorised loop of [`crate::prior::softplus::host`], and the backward's weight gradients as
+//! per-block partial products summed in block order (deterministic whatever the thread count).
+
+use rayon::prelude::*;
+
+use crate::prior::softplus::host::{backward_into, forward_into};
+
+/// Rows (samples) per task.
+const ROWS: usize = 1024;
+
+/// Sizes and the equalised-learning-rate gains of one call.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MlpShape {
+    /// Samples M.
+    pub m: usize,
+    /// Input features C.
+    pub c: usize,
+    /// Hidden units H.
+    pub h: usize,
+    /// Outputs K.
+    pub k: usize,
+    /// Run-time gains: first layer weight and bias, second layer weight and bias.
+    pub gains: [f32; 4],
+}
+
+/// The four parameters with their gains applied: W0 [H, C], b0 \[H\], W1 [K, H], b1 \[K\].
+pub struct Scaled {
+    w0: Vec<f32>,
+    b0: Vec<f32>,
+    w1: Vec<f32>,
+    b1: Vec<f32>,
+}
+
+impl Scaled {
+    /// Applies the gains.
+    pub fn new(w0: &[f32], b0: &[f32], w1: &[f32], b1: &[f32], s: &MlpShape) -> Self {
+        let scale = |v: &[f32], g: f32| v.iter().map(|x| x * g).collect();
+        Self {
+            w0: scale(w0, s.gains[0]),
+            b0: scale(b0, s.gains[1]),
+            w1: scale(w1, s.gains[2]),
+            b1: scale(b1, s.gains[3]),
+        }
+    }
+}
+
+/// C [m, n] = A [m, k] · B, with B given as [n, k] (`b_t` true) or [k, n], plus `beta`·C.
+#[allow(clippy::too_many_arguments)]
+fn gemm(m: usize, k: usize, n: usize, a: &[f32], b: &[f32], b_t: bool, beta: f32, c: &mut [f32]) {
+    let (rsb, csb) = if b_t { (1, k as isize) } else { (n as isize, 1) };
+    // SAFETY: the slices hold m·k, k·n and m·n values laid out with the strides given.
+    unsafe {
+        matrixmultiply::sgemm(
+            m,
+            k,
+            n,
+            1.0,
+            a.as_ptr(),
+            k as isize,
+            1,
+            b.as_ptr(),
+            rsb,
+            csb,
+            beta,
+            c.as_mut_ptr(),
+            n as isize,
+            1,
+        );
+    }
+}
+
+/// C [m, n] = Aᵀ · B for A [r, m], B [r, n] (a weight gradient over r samples).
+fn gemm_tn(r: usize, m: usize, n: usize, a: &[f32], b: &[f32], c: &mut [f32]) {
+    // SAFETY: A is read as [m, r] with strides (1, m); B as [r, n]; C is [m, n].
+    unsafe {
+        matrixmultiply::sgemm(
+            m,
+            r,
+            n,
+            1.0,
+            a.as_ptr(),
+            1,
+            m as isize,
+            b.as_ptr(),
+            n as isize,
+            1,
+            0.0,
+            c.as_mut_ptr(),
+            n as isize,
+            1,
+        );
+    }
+}
+
+/// The pre-activation x·W0ᵀ + b0 of `rows` samples.
+fn pre_activation(x: &[f32], p: &Scaled, s: &MlpShape, rows: usize) -> Vec<f32> {
+    let mut pre = vec![0.0f32; rows * s.h];
+    for row in pre.chunks_exact_mut(s.h) {
+        row.copy_from_slice(&p.b0);
+    }
+    gemm(rows, s.c, s.h, x, &p.w0, true, 1.0, &mut pre);
+    pre
+}
+
+/// y [M, K] = softplus(x·W0ᵀ + b0)·W1ᵀ + b1.
+pub fn forward(x: &[f32], p: &Scaled, s: &MlpShape) -> Vec<f32> {
+    let mut y = vec![0.0f32; s.m * s.k];
+    y.par_chunks_mut(ROWS * s.k).zip(x.par_chunks(ROWS * s.c)).for_each(|(yb, xb)| {
+        let rows = xb.len() / s.c.max(1);
+        let pre = pre_activation(xb, p, s, rows);
+        let mut hidden = vec![0.0f32; pre.len()];
+        forward_into(&mut hidden, &pre);
+        for row in yb.chunks_exact_mut(s.k) {
+            row.copy_from_slice(&p.b1);
+        }
+        gemm(rows, s.h, s.k, &hidden, &p.w1, true, 1.0, yb);
+    });
+    y
+}
+
+/// Gradients of [`forward`] for the output gradient gy [M, K]: (dx, dW0, db0, dW1, db1), with respect to the
+/// stored (unscaled) parameters.
+pub fn backward(x: &[f32], p: &Scaled, gy: &[f32], s: &MlpShape) -> [Vec<f32>; 5] {
+    let blocks: Vec<(usize, usize)> = (0..s.m).step_by(ROWS).map(|r0| (r0, (r0 + ROWS).min(s.m))).collect();
+    let parts: Vec<(Vec<f32>, [Vec<f32>; 4])> = blocks
+        .par_iter()
+        .map(|&(r0, r1)| {
+            let rows = r1 - r0;
+            let (xb, gb) = (&x[r0 * s.c..r1 * s.c], &gy[r0 * s.k..r1 * s.k]);
+            let pre = pre_activation(xb, p, s, rows);
+            let mut hidden = vec![0.0f32; pre.len()];
+            forward_into(&mut hidden, &pre);
+            let mut dw1 = vec![0.0f32; s.k * s.h];
+            gemm_tn(rows, s.k, s.h, gb, &hidden, &mut dw1);
+            let db1 = column_sums(gb, s.k);
+            let mut dh = vec![0.0f32; rows * s.h];
+            gemm(rows, s.k, s.h, gb, &p.w1, false, 0.0, &mut dh);
+            let mut dpre = vec![0.0f32; rows * s.h];
+            backward_into(&mut dpre, &pre, &dh);
+            let mut dw0 = vec![0.0f32; s.h * s.c];
+            gemm_tn(rows, s.h, s.c, &dpre, xb, &mut dw0);
+            let db0 = column_sums(&dpre, s.h);
+            let mut dx = vec![0.0f32; rows * s.c];
+            gemm(rows, s.h, s.c, &dpre, &p.w0, false, 0.0, &mut dx);
+            (dx, [dw0, db0, dw1, db1])
+        })
+        .collect();
+    let dx: Vec<f32> = parts.iter().flat_map(|(dx, _)| dx.iter().copied()).collect();
+    let sum = |i: usize, len: usize, gain: f32| -> Vec<f32> {
+        let mut acc = vec![0.0f32; len];
+        for (_, g) in &parts {
+            for (a, v) in acc.iter_mut().zip(&g[i]) {
+                *a += v;
+            }
+        }
+        acc.iter().map(|v| v * gain).collect()
+    };
+    let g = s.gains;
+    [dx, sum(0, s.h * s.c, g[0]), sum(1, s.h, g[1]), sum(2, s.k * s.h, g[2]), sum(3, s.k, g[3])]
+}
+
+/// Σ over rows of a row-major [rows, n] block.
+fn column_sums(v: &[f32], n: usize) -> Vec<f32> {
+    let mut acc = vec![0.0f32; n];
+    for row in v.chunks_exact(n) {
+        for (a, x) in acc.iter_mut().zip(row) {
+            *a += x;
+        }
+    }
+    acc
+}

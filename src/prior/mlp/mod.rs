@@ -1,0 +1,239 @@
+//! The decoder MLP (FC → softplus → FC, equalised learning rate) as one differentiable op on the CPU backends.
+//!
+//! Composed from burn ops, the decoder runs at every ray sample (32 768 per 32² view of the shipped prior) as about
+//! a dozen tensor passes forward and as many backward, each with its buffers and autodiff nodes; a profile showed
+//! the composed forward under autodiff at twice its arithmetic and the backward at twice that. As one op its
+//! forward is two matrix products and a softplus per block of samples, and its backward recomputes the hidden layer
+//! and forms the five gradients with four more products ([`host`]). The generator's decoder takes this path on the
+//! CPU backends; on wgpu it keeps the composed ops (the op's wgpu arm is the host path, defined for completeness).
+
+// burn-ndarray is deprecated upstream; the design keeps it selectable, so its backend is named here on purpose.
+#![allow(deprecated)]
+
+pub mod host;
+
+use burn::backend::autodiff::{
+    checkpoint::{base::Checkpointer, strategy::CheckpointStrategy},
+    grads::Gradients,
+    ops::{Backward, Ops, OpsKind},
+    Autodiff,
+};
+use burn::backend::{backend_extension, tensor::FloatTensor, Dispatch, ExtensionType, TensorMetadata};
+use burn::prelude::*;
+
+pub use host::MlpShape;
+
+use super::host_op::{constant_output, read_host, write_host};
+
+/// Input gradient and the four parameter gradients of one call, shaped like them.
+#[derive(ExtensionType, Debug)]
+pub struct MlpGrads<B: burn::backend::Backend> {
+    /// d x [M, C].
+    pub x: FloatTensor<B>,
+    /// d w0 [H, C].
+    pub w0: FloatTensor<B>,
+    /// d b0 \[H\].
+    pub b0: FloatTensor<B>,
+    /// d w1 [K, H].
+    pub w1: FloatTensor<B>,
+    /// d b1 \[K\].
+    pub b1: FloatTensor<B>,
+}
+
+/// The MLP op on every backend.
+#[allow(deprecated)]
+#[backend_extension(Cube, Flex, NdArray, Autodiff)]
+pub trait MlpOps: burn::backend::Backend {
+    /// x [M, C], w0 [H, C], b0 \[H\], w1 [K, H], b1 \[K\] → softplus(x·(g₀w0)ᵀ + g₁b0)·(g₂w1)ᵀ + g₃b1 [M, K].
+    fn decoder_mlp(
+        x: FloatTensor<Self>,
+        w0: FloatTensor<Self>,
+        b0: FloatTensor<Self>,
+        w1: FloatTensor<Self>,
+        b1: FloatTensor<Self>,
+        shape: MlpShape,
+    ) -> FloatTensor<Self>;
+    /// Gradients (x, w0, b0, w1, b1) for the output gradient [M, K].
+    fn decoder_mlp_backward(
+        x: FloatTensor<Self>,
+        w0: FloatTensor<Self>,
+        b0: FloatTensor<Self>,
+        w1: FloatTensor<Self>,
+        b1: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        shape: MlpShape,
+    ) -> MlpGrads<Self>;
+}
+
+/// The decoder MLP of x [M, C] with weights [H, C], \[H\], [K, H], \[K\] and gains (w0, b0, w1, b1) → [M, K].
+pub fn decoder_mlp(
+    x: Tensor<2>,
+    w0: Tensor<2>,
+    b0: Tensor<1>,
+    w1: Tensor<2>,
+    b1: Tensor<1>,
+    gains: [f32; 4],
+) -> Tensor<2> {
+    let [m, c] = x.dims();
+    let [h, _] = w0.dims();
+    let [k, _] = w1.dims();
+    let shape = MlpShape { m, c, h, k, gains };
+    Tensor::from_dispatch(Dispatch::decoder_mlp(
+        x.into_dispatch(),
+        w0.into_dispatch(),
+        b0.into_dispatch(),
+        w1.into_dispatch(),
+        b1.into_dispatch(),
+        shape,
+    ))
+}
+
+fn host_params<B: burn::backend::Backend>(
+    w0: FloatTensor<B>,
+    b0: FloatTensor<B>,
+    w1: FloatTensor<B>,
+    b1: FloatTensor<B>,
+    s: &MlpShape,
+) -> host::Scaled {
+    let (_, w0) = read_host::<B>(w0);
+    let (_, b0) = read_host::<B>(b0);
+    let (_, w1) = read_host::<B>(w1);
+    let (_, b1) = read_host::<B>(b1);
+    host::Scaled::new(&w0, &b0, &w1, &b1, s)
+}
+
+fn host_forward<B: burn::backend::Backend>(
+    x: FloatTensor<B>,
+    w0: FloatTensor<B>,
+    b0: FloatTensor<B>,
+    w1: FloatTensor<B>,
+    b1: FloatTensor<B>,
+    s: MlpShape,
+) -> FloatTensor<B> {
+    let device = x.device();
+    let (_, xv) = read_host::<B>(x);
+    let p = host_params::<B>(w0, b0, w1, b1, &s);
+    write_host::<B>(host::forward(&xv, &p, &s), vec![s.m, s.k], &device)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn host_backward<B: burn::backend::Backend>(
+    x: FloatTensor<B>,
+    w0: FloatTensor<B>,
+    b0: FloatTensor<B>,
+    w1: FloatTensor<B>,
+    b1: FloatTensor<B>,
+    grad: FloatTensor<B>,
+    s: MlpShape,
+) -> MlpGrads<B> {
+    let device = x.device();
+    let (_, xv) = read_host::<B>(x);
+    let (_, gv) = read_host::<B>(grad);
+    let p = host_params::<B>(w0, b0, w1, b1, &s);
+    let [dx, dw0, db0, dw1, db1] = host::backward(&xv, &p, &gv, &s);
+    let up = |v: Vec<f32>, shape: Vec<usize>| write_host::<B>(v, shape, &device);
+    MlpGrads {
+        x: up(dx, vec![s.m, s.c]),
+        w0: up(dw0, vec![s.h, s.c]),
+        b0: up(db0, vec![s.h]),
+        w1: up(dw1, vec![s.k, s.h]),
+        b1: up(db1, vec![s.k]),
+    }
+}
+
+macro_rules! host_arm {
+    ($backend:ty) => {
+        impl MlpOps for $backend {
+            fn decoder_mlp(
+                x: FloatTensor<Self>,
+                w0: FloatTensor<Self>,
+                b0: FloatTensor<Self>,
+                w1: FloatTensor<Self>,
+                b1: FloatTensor<Self>,
+                shape: MlpShape,
+            ) -> FloatTensor<Self> {
+                host_forward::<Self>(x, w0, b0, w1, b1, shape)
+            }
+            fn decoder_mlp_backward(
+                x: FloatTensor<Self>,
+                w0: FloatTensor<Self>,
+                b0: FloatTensor<Self>,
+                w1: FloatTensor<Self>,
+                b1: FloatTensor<Self>,
+                grad: FloatTensor<Self>,
+                shape: MlpShape,
+            ) -> MlpGrads<Self> {
+                host_backward::<Self>(x, w0, b0, w1, b1, grad, shape)
+            }
+        }
+    };
+}
+
+host_arm!(burn::backend::Flex);
+host_arm!(burn::backend::NdArray);
+host_arm!(burn::backend::wgpu::CubeBackend);
+
+impl<B: MlpOps, C: CheckpointStrategy> MlpOps for Autodiff<B, C> {
+    fn decoder_mlp(
+        x: FloatTensor<Self>,
+        w0: FloatTensor<Self>,
+        b0: FloatTensor<Self>,
+        w1: FloatTensor<Self>,
+        b1: FloatTensor<Self>,
+        shape: MlpShape,
+    ) -> FloatTensor<Self> {
+        #[derive(Debug)]
+        struct MlpBackward;
+        impl<B: MlpOps> Backward<B, 5> for MlpBackward {
+            type State = (FloatTensor<B>, FloatTensor<B>, FloatTensor<B>, FloatTensor<B>, FloatTensor<B>, MlpShape);
+            fn backward(self, ops: Ops<Self::State, 5>, grads: &mut Gradients, _c: &mut Checkpointer) {
+                let grad = grads.consume::<B>(&ops.node);
+                let (x, w0, b0, w1, b1, shape) = ops.state;
+                let d = B::decoder_mlp_backward(x, w0, b0, w1, b1, grad, shape);
+                for (parent, g) in ops.parents.into_iter().zip([d.x, d.w0, d.b0, d.w1, d.b1]) {
+                    if let Some(node) = parent {
+                        grads.register::<B>(node.id, g);
+                    }
+                }
+            }
+        }
+        let (x, gx) = x.into_parts();
+        let (w0, g0) = w0.into_parts();
+        let (b0, g1) = b0.into_parts();
+        let (w1, g2) = w1.into_parts();
+        let (b1, g3) = b1.into_parts();
+        match MlpBackward.prepare::<C>([gx, g0, g1, g2, g3]).compute_bound().stateful() {
+            OpsKind::Tracked(prep) => {
+                let out = B::decoder_mlp(x.clone(), w0.clone(), b0.clone(), w1.clone(), b1.clone(), shape);
+                prep.finish((x, w0, b0, w1, b1, shape), out)
+            }
+            OpsKind::UnTracked(prep) => prep.finish(B::decoder_mlp(x, w0, b0, w1, b1, shape)),
+        }
+    }
+
+    fn decoder_mlp_backward(
+        x: FloatTensor<Self>,
+        w0: FloatTensor<Self>,
+        b0: FloatTensor<Self>,
+        w1: FloatTensor<Self>,
+        b1: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+        shape: MlpShape,
+    ) -> MlpGrads<Self> {
+        // Second-order gradients are not needed by any caller: the results are constants of the graph.
+        let (x, gx) = x.into_parts();
+        let (w0, g0) = w0.into_parts();
+        let (b0, g1) = b0.into_parts();
+        let (w1, g2) = w1.into_parts();
+        let (b1, g3) = b1.into_parts();
+        let (g, _) = grad.into_parts();
+        let d = B::decoder_mlp_backward(x, w0, b0, w1, b1, g, shape);
+        MlpGrads {
+            x: constant_output::<B, C>(gx, d.x),
+            w0: constant_output::<B, C>(g0, d.w0),
+            b0: constant_output::<B, C>(g1, d.b0),
+            w1: constant_output::<B, C>(g2, d.w1),
+            b1: constant_output::<B, C>(g3, d.b1),
+        }
+    }
+}
