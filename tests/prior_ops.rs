@@ -1,5 +1,6 @@
-//! The generator's elementwise and layout ops: softplus (one op with a hand-written backward) and the im2col
-//! columns behind the CPU convolutions, each against an independent computation, on the CPU and on wgpu.
+//! The generator's hand-written CPU ops, each against an independent computation: softplus (the f64 formula,
+//! finite differences, wgpu), the im2col columns (a hand-built reference, wgpu) and the convolutions on them
+//! (burn's own), the decoder MLP and the modulated convolution's epilogue (the composed burn ops, every gradient).
 
 use avatarback::prior::im2col::{conv::dense, im2col};
 use avatarback::prior::softplus::softplus;

@@ -11,6 +11,11 @@
 //! inversion can optimise w and all weights together. For training, [`shape`] sizes a generator for two CPU cores,
 //! [`train`] fits it to the procedural population as an auto-decoder, [`discriminator`] ports PanoHead's dual
 //! discriminator and [`gan_loss`] its GAN losses (logistic loss, R1 with lazy regularisation, blur fade).
+//!
+//! Five hand-written ops make the CPU backends fast where composed burn ops were slow (docs/generator.md §18.1):
+//! [`softplus`] (also WGSL), the tri-grid sampler's CPU arm, [`im2col`] columns under the dense convolutions,
+//! the decoder MLP ([`mlp`]) and the modulated convolution's epilogue ([`epilogue`]); `host_op` holds what
+//! their CPU arms share.
 
 pub mod background;
 pub mod bench;
