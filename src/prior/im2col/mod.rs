@@ -65,33 +65,23 @@ fn host_backward<B: burn::backend::Backend>(grad: FloatTensor<B>, g: Window) -> 
     write_host::<B>(host::backward(&data, g), vec![g.n, g.c, g.h, g.w], &device)
 }
 
-impl Im2colOps for burn::backend::Flex {
-    fn im2col(x: FloatTensor<Self>, g: Window) -> FloatTensor<Self> {
-        host_forward::<Self>(x, g)
-    }
-    fn im2col_backward(grad: FloatTensor<Self>, g: Window) -> FloatTensor<Self> {
-        host_backward::<Self>(grad, g)
-    }
+/// The host arm of the op on a backend.
+macro_rules! host_arm {
+    ($backend:ty) => {
+        impl Im2colOps for $backend {
+            fn im2col(x: FloatTensor<Self>, g: Window) -> FloatTensor<Self> {
+                host_forward::<Self>(x, g)
+            }
+            fn im2col_backward(grad: FloatTensor<Self>, g: Window) -> FloatTensor<Self> {
+                host_backward::<Self>(grad, g)
+            }
+        }
+    };
 }
 
-#[allow(deprecated)]
-impl Im2colOps for burn::backend::NdArray {
-    fn im2col(x: FloatTensor<Self>, g: Window) -> FloatTensor<Self> {
-        host_forward::<Self>(x, g)
-    }
-    fn im2col_backward(grad: FloatTensor<Self>, g: Window) -> FloatTensor<Self> {
-        host_backward::<Self>(grad, g)
-    }
-}
-
-impl Im2colOps for burn::backend::wgpu::CubeBackend {
-    fn im2col(x: FloatTensor<Self>, g: Window) -> FloatTensor<Self> {
-        host_forward::<Self>(x, g)
-    }
-    fn im2col_backward(grad: FloatTensor<Self>, g: Window) -> FloatTensor<Self> {
-        host_backward::<Self>(grad, g)
-    }
-}
+host_arm!(burn::backend::Flex);
+host_arm!(burn::backend::NdArray);
+host_arm!(burn::backend::wgpu::CubeBackend);
 
 impl<B: Im2colOps, C: CheckpointStrategy> Im2colOps for Autodiff<B, C> {
     fn im2col(x: FloatTensor<Self>, g: Window) -> FloatTensor<Self> {

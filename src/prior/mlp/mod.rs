@@ -197,12 +197,8 @@ impl<B: MlpOps, C: CheckpointStrategy> MlpOps for Autodiff<B, C> {
                 }
             }
         }
-        let (x, gx) = x.into_parts();
-        let (w0, g0) = w0.into_parts();
-        let (b0, g1) = b0.into_parts();
-        let (w1, g2) = w1.into_parts();
-        let (b1, g3) = b1.into_parts();
-        match MlpBackward.prepare::<C>([gx, g0, g1, g2, g3]).compute_bound().stateful() {
+        let ([x, w0, b0, w1, b1], guards) = split_parts::<B, C>([x, w0, b0, w1, b1]);
+        match MlpBackward.prepare::<C>(guards).compute_bound().stateful() {
             OpsKind::Tracked(prep) => {
                 let out = B::decoder_mlp(x.clone(), w0.clone(), b0.clone(), w1.clone(), b1.clone(), shape);
                 prep.finish((x, w0, b0, w1, b1, shape), out)
@@ -221,11 +217,7 @@ impl<B: MlpOps, C: CheckpointStrategy> MlpOps for Autodiff<B, C> {
         shape: MlpShape,
     ) -> MlpGrads<Self> {
         // Second-order gradients are not needed by any caller: the results are constants of the graph.
-        let (x, gx) = x.into_parts();
-        let (w0, g0) = w0.into_parts();
-        let (b0, g1) = b0.into_parts();
-        let (w1, g2) = w1.into_parts();
-        let (b1, g3) = b1.into_parts();
+        let ([x, w0, b0, w1, b1], [gx, g0, g1, g2, g3]) = split_parts::<B, C>([x, w0, b0, w1, b1]);
         let (g, _) = grad.into_parts();
         let d = B::decoder_mlp_backward(x, w0, b0, w1, b1, g, shape);
         MlpGrads {
@@ -236,4 +228,12 @@ impl<B: MlpOps, C: CheckpointStrategy> MlpOps for Autodiff<B, C> {
             b1: constant_output::<B, C>(g3, d.b1),
         }
     }
+}
+
+/// The inner primitives and the graph guards of the op's five inputs.
+fn split_parts<B: burn::backend::Backend, C: CheckpointStrategy>(
+    inputs: [FloatTensor<Autodiff<B, C>>; 5],
+) -> ([FloatTensor<B>; 5], [burn::backend::autodiff::ops::NodeGuard; 5]) {
+    let [a, b, c, d, e] = inputs.map(<FloatTensor<Autodiff<B, C>>>::into_parts);
+    ([a.0, b.0, c.0, d.0, e.0], [a.1, b.1, c.1, d.1, e.1])
 }

@@ -54,24 +54,22 @@ pub(crate) fn host_backward<B: burn::backend::Backend>(x: FloatTensor<B>, grad: 
     write_host::<B>(host::backward(&data, &g), shape, &device)
 }
 
-impl SoftplusOps for burn::backend::Flex {
-    fn softplus(x: FloatTensor<Self>) -> FloatTensor<Self> {
-        host_forward::<Self>(x)
-    }
-    fn softplus_backward(x: FloatTensor<Self>, grad: FloatTensor<Self>) -> FloatTensor<Self> {
-        host_backward::<Self>(x, grad)
-    }
+/// The host arm of the op on a CPU backend.
+macro_rules! host_arm {
+    ($backend:ty) => {
+        impl SoftplusOps for $backend {
+            fn softplus(x: FloatTensor<Self>) -> FloatTensor<Self> {
+                host_forward::<Self>(x)
+            }
+            fn softplus_backward(x: FloatTensor<Self>, grad: FloatTensor<Self>) -> FloatTensor<Self> {
+                host_backward::<Self>(x, grad)
+            }
+        }
+    };
 }
 
-#[allow(deprecated)]
-impl SoftplusOps for burn::backend::NdArray {
-    fn softplus(x: FloatTensor<Self>) -> FloatTensor<Self> {
-        host_forward::<Self>(x)
-    }
-    fn softplus_backward(x: FloatTensor<Self>, grad: FloatTensor<Self>) -> FloatTensor<Self> {
-        host_backward::<Self>(x, grad)
-    }
-}
+host_arm!(burn::backend::Flex);
+host_arm!(burn::backend::NdArray);
 
 impl<B: SoftplusOps, C: CheckpointStrategy> SoftplusOps for Autodiff<B, C> {
     fn softplus(x: FloatTensor<Self>) -> FloatTensor<Self> {

@@ -101,32 +101,26 @@ pub(crate) fn host_backward<B: burn::backend::Backend>(
     (write_host::<B>(gp, ps, &device), write_host::<B>(gc, cs, &device))
 }
 
-impl TrigridOps for burn::backend::Flex {
-    fn trigrid_sample(planes: FloatTensor<Self>, coords: FloatTensor<Self>) -> FloatTensor<Self> {
-        host_forward::<Self>(planes, coords)
-    }
-    fn trigrid_sample_backward(
-        planes: FloatTensor<Self>,
-        coords: FloatTensor<Self>,
-        grad: FloatTensor<Self>,
-    ) -> (FloatTensor<Self>, FloatTensor<Self>) {
-        host_backward::<Self>(planes, coords, grad)
-    }
+/// The host arm of the op on a CPU backend.
+macro_rules! host_arm {
+    ($backend:ty) => {
+        impl TrigridOps for $backend {
+            fn trigrid_sample(planes: FloatTensor<Self>, coords: FloatTensor<Self>) -> FloatTensor<Self> {
+                host_forward::<Self>(planes, coords)
+            }
+            fn trigrid_sample_backward(
+                planes: FloatTensor<Self>,
+                coords: FloatTensor<Self>,
+                grad: FloatTensor<Self>,
+            ) -> (FloatTensor<Self>, FloatTensor<Self>) {
+                host_backward::<Self>(planes, coords, grad)
+            }
+        }
+    };
 }
 
-#[allow(deprecated)]
-impl TrigridOps for burn::backend::NdArray {
-    fn trigrid_sample(planes: FloatTensor<Self>, coords: FloatTensor<Self>) -> FloatTensor<Self> {
-        host_forward::<Self>(planes, coords)
-    }
-    fn trigrid_sample_backward(
-        planes: FloatTensor<Self>,
-        coords: FloatTensor<Self>,
-        grad: FloatTensor<Self>,
-    ) -> (FloatTensor<Self>, FloatTensor<Self>) {
-        host_backward::<Self>(planes, coords, grad)
-    }
-}
+host_arm!(burn::backend::Flex);
+host_arm!(burn::backend::NdArray);
 
 use burn::backend::autodiff::{
     checkpoint::{base::Checkpointer, strategy::CheckpointStrategy},
