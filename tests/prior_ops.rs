@@ -7,10 +7,25 @@ use avatarback::prior::softplus::softplus;
 use burn::prelude::*;
 use burn::tensor::module::{conv2d, conv_transpose2d};
 use burn::tensor::ops::{ConvOptions, ConvTransposeOptions};
-use burn::tensor::{Distribution, TensorData};
+use burn::tensor::TensorData;
 
 fn host<const D: usize>(t: Tensor<D>) -> Vec<f32> {
     t.into_data().convert::<f32>().try_into_vec::<f32>().unwrap()
+}
+
+/// Fixed pseudo-random values in [−1.7, 1.7] (a hash of the index and the seed), so every run tests the same inputs.
+fn seeded<const D: usize>(shape: [usize; D], seed: u32, device: &Device) -> Tensor<D> {
+    let n: usize = shape.iter().product();
+    let v: Vec<f32> = (0..n as u32)
+        .map(|i| {
+            let h = (i ^ seed.wrapping_mul(0x9e37_79b9))
+                .wrapping_mul(0x85eb_ca6b)
+                .rotate_left(13)
+                .wrapping_mul(0xc2b2_ae35);
+            (h >> 8) as f32 / (1u32 << 24) as f32 * 3.4 - 1.7
+        })
+        .collect();
+    Tensor::<D>::from_data(TensorData::new(v, shape), device)
 }
 
 /// Asserts max |got − want| ≤ tol × max(max |want|, 1e-12).
@@ -139,7 +154,11 @@ fn im2col_columns_are_the_zero_inserted_padded_windows() {
 #[test]
 fn im2col_convolutions_match_burns_convolutions_with_gradients() {
     let device = Device::flex().autodiff();
-    let rand = |s: [usize; 4]| Tensor::<4>::random(s, Distribution::Normal(0.0, 1.0), &device);
+    let seed = std::cell::Cell::new(0u32);
+    let rand = |s: [usize; 4]| {
+        seed.set(seed.get() + 1);
+        seeded(s, seed.get(), &device)
+    };
     for (k, cin, cout, h, w) in [(3usize, 5usize, 4usize, 7usize, 6usize), (1, 3, 2, 5, 5), (3, 2, 3, 1, 4)] {
         let (x, wt, r) =
             (rand([2, cin, h, w]).require_grad(), rand([cout, cin, k, k]).require_grad(), rand([2, cout, h, w]));
@@ -174,12 +193,10 @@ where
     G: Fn(&[Tensor<2>]) -> Tensor<2>,
 {
     let device = Device::flex().autodiff();
-    let inputs: Vec<Tensor<2>> = shapes
-        .iter()
-        .map(|s| Tensor::<2>::random([s[0], s[1]], Distribution::Normal(0.0, 1.0), &device).require_grad())
-        .collect();
+    let inputs: Vec<Tensor<2>> =
+        shapes.iter().enumerate().map(|(i, s)| seeded([s[0], s[1]], i as u32 + 1, &device).require_grad()).collect();
     let (a, b) = (fused(&inputs), composed(&inputs));
-    let r = Tensor::<2>::random(a.dims(), Distribution::Normal(0.0, 1.0), &device);
+    let r = seeded(a.dims(), 99, &device);
     assert_close(&format!("{name} forward"), &host(a.clone().inner()), &host(b.clone().inner()), tol);
     let (ga, gb) = ((a * r.clone()).sum().backward(), (b * r).sum().backward());
     for (i, x) in inputs.iter().enumerate() {
@@ -210,7 +227,8 @@ fn decoder_mlp_op_matches_the_composed_layers() {
         let hidden = softplus(layer(t[0].clone(), &t[1], &t[2], gains[0], gains[1]));
         layer(hidden, &t[3], &t[4], gains[2], gains[3])
     };
-    fused_matches_composed("decoder MLP", &shapes, fused, composed, 2e-6);
+    // The bias gradients are sums over 2500 samples in another order: 1e-5 of their size.
+    fused_matches_composed("decoder MLP", &shapes, fused, composed, 1e-5);
 }
 
 #[test]
