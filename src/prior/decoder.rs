@@ -6,7 +6,7 @@
 
 use burn::prelude::*;
 
-use super::im2col::use_columns;
+use super::im2col::host_ops_apply;
 use super::layers::{softplus, EqLinear, Loader};
 use super::mlp::decoder_mlp;
 use anyhow::Result;
@@ -33,7 +33,7 @@ impl Decoder {
     pub fn forward(&self, features: Tensor<3>) -> (Tensor<3>, Tensor<3>) {
         let [n, m, c] = features.dims();
         let x = features.reshape([n * m, c]);
-        let out = if use_columns(&x.device(), 0) {
+        let out = if host_ops_apply(&x.device()) {
             let (a, b) = (&self.fc0, &self.fc1);
             let gains = [a.weight_gain, a.bias_gain, b.weight_gain, b.bias_gain];
             decoder_mlp(x, a.weight.val(), a.bias.val(), b.weight.val(), b.bias.val(), gains)

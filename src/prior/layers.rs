@@ -11,7 +11,7 @@
 
 use super::epilogue::modconv_epilogue;
 use super::im2col::conv::{self as columns, columns_of};
-use super::im2col::use_columns;
+use super::im2col::{host_ops_apply, use_columns};
 use burn::module::Param;
 use burn::prelude::*;
 use burn::tensor::activation::leaky_relu;
@@ -150,7 +150,7 @@ impl SynthesisLayer {
     /// The noise image for the fused epilogue ([`modconv_epilogue`]), when it applies: CPU backends, no output
     /// clamp, and a noise image (constant or random).
     fn fused_noise(&self, x: &Tensor<4>, mode: NoiseMode, [n, h, w]: [usize; 3]) -> Option<Tensor<4>> {
-        if self.conv_clamp.is_some() || !use_columns(&x.device(), 0) {
+        if self.conv_clamp.is_some() || !host_ops_apply(&x.device()) {
             return None;
         }
         match mode {

@@ -1,6 +1,5 @@
-//! The generator's convolutions written on [`super::im2col`] columns: a dense convolution is the weight matrix
-//! times the columns, a depthwise FIR filter is a weighted sum over the window taps. Each is the same sum as the
-//! burn convolution it replaces (cross-correlation with zero padding), in another order.
+//! The generator's dense convolutions written on [`super::im2col`] columns: the weight matrix times the columns,
+//! the same sum as the burn convolution it replaces (cross-correlation with zero padding), in another order.
 
 use burn::prelude::*;
 
@@ -20,15 +19,6 @@ pub fn dense(x: Tensor<4>, weight: Tensor<4>, pad: usize, stride: usize) -> Tens
     };
     let matrix = if n == 1 { matrix } else { matrix.expand([n, cout, cin * k * k]) };
     matrix.matmul(columns).reshape([n, cout, oh, ow])
-}
-
-/// Depthwise cross-correlation with one k × k filter shared by every channel: x [N, C, H, W] → [N, C, OH, OW].
-pub fn depthwise(x: Tensor<4>, filter: Tensor<2>, pad: usize, stride: usize) -> Tensor<4> {
-    let [n, c, h, w] = x.dims();
-    let k = filter.dims()[0];
-    let (oh, ow) = out_size(h, w, k, pad, stride);
-    let taps = filter.reshape([1, 1, k * k, 1]);
-    (im2col(x, k, pad, stride) * taps).sum_dim(2).reshape([n, c, oh, ow])
 }
 
 /// Output side of a k-window over a side-`h` input with `stride − 1` inserted zeros and `pad` padding.

@@ -112,5 +112,11 @@ impl<B: Im2colOps, C: CheckpointStrategy> Im2colOps for Autodiff<B, C> {
 
 /// Whether the layers should take the columns path on `device` for `columns` values: CPU backends only.
 pub fn use_columns(device: &Device, columns: usize) -> bool {
-    columns <= MAX_COLUMNS && crate::wgsl::client_of(device).is_err()
+    columns <= MAX_COLUMNS && host_ops_apply(device)
+}
+
+/// Whether the generator's CPU-only fused ops (columns, decoder MLP, epilogue) apply on `device`: any backend that
+/// is not wgpu.
+pub fn host_ops_apply(device: &Device) -> bool {
+    crate::wgsl::client_of(device).is_err()
 }

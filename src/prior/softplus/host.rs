@@ -129,17 +129,7 @@ pub fn backward_into(out: &mut [f32], x: &[f32], g: &[f32]) {
 /// softplus of every element.
 pub fn forward(x: &[f32]) -> Vec<f32> {
     let mut out = vec![0.0f32; x.len()];
-    let wide = has_avx2();
-    out.par_chunks_mut(CHUNK).zip(x.par_chunks(CHUNK)).for_each(|(o, x)| {
-        #[cfg(target_arch = "x86_64")]
-        if wide {
-            // SAFETY: AVX2 was detected on this CPU.
-            unsafe { forward_slice_avx2(o, x) };
-            return;
-        }
-        let _ = wide;
-        forward_slice(o, x);
-    });
+    out.par_chunks_mut(CHUNK).zip(x.par_chunks(CHUNK)).for_each(|(o, x)| forward_into(o, x));
     out
 }
 
@@ -147,17 +137,9 @@ pub fn forward(x: &[f32]) -> Vec<f32> {
 pub fn backward(x: &[f32], grad: &[f32]) -> Vec<f32> {
     assert_eq!(x.len(), grad.len(), "softplus backward: input and gradient sizes differ");
     let mut out = vec![0.0f32; x.len()];
-    let wide = has_avx2();
-    out.par_chunks_mut(CHUNK).zip(x.par_chunks(CHUNK).zip(grad.par_chunks(CHUNK))).for_each(|(o, (x, g))| {
-        #[cfg(target_arch = "x86_64")]
-        if wide {
-            // SAFETY: AVX2 was detected on this CPU.
-            unsafe { backward_slice_avx2(o, x, g) };
-            return;
-        }
-        let _ = wide;
-        backward_slice(o, x, g);
-    });
+    out.par_chunks_mut(CHUNK)
+        .zip(x.par_chunks(CHUNK).zip(grad.par_chunks(CHUNK)))
+        .for_each(|(o, (x, g))| backward_into(o, x, g));
     out
 }
 
