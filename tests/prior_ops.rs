@@ -1,6 +1,8 @@
 //! The generator's hand-written CPU ops, each against an independent computation: softplus (the f64 formula,
 //! finite differences, wgpu), the im2col columns (a hand-built reference, wgpu) and the convolutions on them
-//! (burn's own), the decoder MLP and the modulated convolution's epilogue (the composed burn ops, every gradient).
+//! through the column product (burn's own convolutions, every gradient; the product's wgpu arm), the FIR
+//! resampling (burn's grouped convolutions, wgpu), the decoder MLP and the modulated convolution's epilogue (the
+//! composed burn ops, every gradient).
 
 use avatarback::prior::im2col::{conv::dense, im2col};
 use avatarback::prior::softplus::softplus;
@@ -260,4 +262,94 @@ fn modconv_epilogue_op_matches_the_composed_ops() {
         // The strength gradient is a sum over every element with cancellation: 1e-5 of its size.
         fused_matches_composed(&format!("epilogue (noise per sample: {per_sample})"), &shapes, fused, composed, 1e-5);
     }
+}
+
+/// The FIR op (StyleGAN2's `upfirdn2d`, what the CPU layers run for the blur after every ×2 convolution and the
+/// skip images' up-sampling) against burn's grouped convolutions, forward and input gradient, with an asymmetric
+/// filter (so a flip in the wrong place shows), batch 2, several channels, up = 1 and 2, 3 and 4 taps.
+#[test]
+fn fir_op_matches_burns_grouped_convolutions_with_gradients() {
+    use avatarback::prior::fir::upfirdn;
+    let device = Device::flex().autodiff();
+    let (n, c) = (2usize, 3usize);
+    for taps in [3usize, 4] {
+        let filter: Vec<f32> = (0..taps * taps).map(|i| 0.1 + 0.37 * i as f32 - 0.03 * (i * i) as f32).collect();
+        let ft = Tensor::<2>::from_data(TensorData::new(filter.clone(), [taps, taps]), &device);
+        // The true convolution with the filter is burn's cross-correlation with the flipped filter, one group per channel.
+        let depthwise = |f: Tensor<2>| f.mul_scalar(4.0).reshape([1, 1, taps, taps]).repeat_dim(0, c);
+        for (h, w) in [(5usize, 6usize), (1, 4), (9, 9)] {
+            let x = seeded([n, c, h, w], (taps * 100 + h) as u32, &device).require_grad();
+            for pad in [0usize, 1, 2] {
+                let ours = upfirdn(x.clone(), &filter, taps, 4.0, 1, [pad, pad]);
+                if (h + 2 * pad) < taps || (w + 2 * pad) < taps {
+                    continue;
+                }
+                let theirs = conv2d(
+                    x.clone(),
+                    depthwise(ft.clone().flip([0, 1])),
+                    None,
+                    ConvOptions::new([1, 1], [pad, pad], [1, 1], c),
+                );
+                assert_eq!(ours.dims(), theirs.dims(), "up 1 taps {taps} pad {pad} shape");
+                let r = seeded(ours.dims(), 7, &device);
+                assert_close("fir up 1 forward", &host(ours.clone()), &host(theirs.clone()), 1e-6);
+                let (go, gt) = ((ours * r.clone()).sum().backward(), (theirs * r).sum().backward());
+                assert_close("fir up 1 d x", &host(x.grad(&go).unwrap()), &host(x.grad(&gt).unwrap()), 1e-6);
+            }
+            // Up-sampling: a transposed convolution with stride 2 and padding 1 pads the zero-inserted input by
+            // taps − 2 before and taps − 3 after.
+            let ours = upfirdn(x.clone(), &filter, taps, 4.0, 2, [taps - 2, taps - 3]);
+            let theirs = conv_transpose2d(
+                x.clone(),
+                depthwise(ft.clone()),
+                None,
+                ConvTransposeOptions::new([2, 2], [1, 1], [0, 0], [1, 1], c),
+            );
+            assert_eq!(ours.dims(), theirs.dims(), "up 2 taps {taps} shape");
+            let r = seeded(ours.dims(), 8, &device);
+            assert_close("fir up 2 forward", &host(ours.clone()), &host(theirs.clone()), 1e-6);
+            let (go, gt) = ((ours * r.clone()).sum().backward(), (theirs * r).sum().backward());
+            assert_close("fir up 2 d x", &host(x.grad(&go).unwrap()), &host(x.grad(&gt).unwrap()), 1e-6);
+        }
+    }
+}
+
+/// The FIR op's wgpu arm (the host path) gives the CPU's values.
+#[test]
+fn fir_op_on_wgpu_matches_the_cpu() {
+    use avatarback::prior::fir::upfirdn;
+    let Some(gpu) = avatarback::device::wgpu_for_tests() else { return };
+    let filter: Vec<f32> =
+        [1.0f32, 3.0, 3.0, 1.0].iter().flat_map(|a| [1.0f32, 3.0, 3.0, 1.0].map(|b| a * b / 64.0)).collect();
+    let run = |device: &Device| {
+        let device = device.clone().autodiff();
+        let x = seeded([1, 2, 6, 5], 3, &device).require_grad();
+        let y = upfirdn(x.clone(), &filter, 4, 4.0, 2, [2, 1]);
+        let g = (y.clone() * seeded(y.dims(), 4, &device)).sum().backward();
+        (host(y.inner()), host(x.grad(&g).unwrap()))
+    };
+    let (cy, cg) = run(&Device::flex());
+    let (gy, gg) = run(&gpu);
+    assert_close("wgpu fir", &gy, &cy, 1e-6);
+    assert_close("wgpu fir gradient", &gg, &cg, 1e-6);
+}
+
+/// The column product's wgpu arm (the host path) gives the CPU's values and gradients, batch 2.
+#[test]
+fn column_product_on_wgpu_matches_the_cpu() {
+    use avatarback::prior::colprod::column_product;
+    let Some(gpu) = avatarback::device::wgpu_for_tests() else { return };
+    let run = |device: &Device| {
+        let device = device.clone().autodiff();
+        let m = seeded([3, 5], 11, &device).require_grad();
+        let c = seeded([2, 5, 7], 12, &device).require_grad();
+        let y = column_product(m.clone(), c.clone());
+        let g = (y.clone() * seeded([2, 3, 7], 13, &device)).sum().backward();
+        (host(y.inner()), host(m.grad(&g).unwrap()), host(c.grad(&g).unwrap()))
+    };
+    let (cy, cm, cc) = run(&Device::flex());
+    let (gy, gm, gc) = run(&gpu);
+    assert_close("wgpu column product", &gy, &cy, 1e-6);
+    assert_close("wgpu column product d matrix", &gm, &cm, 1e-6);
+    assert_close("wgpu column product d columns", &gc, &cc, 1e-6);
 }

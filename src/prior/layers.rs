@@ -7,9 +7,11 @@
 //! by the demodulation coefficients), which equals the per-sample modulated weight of the paper and batches well.
 //! Up-sampling by 2 is a stride-2 transposed convolution followed by the 4×4 FIR filter with gain 4, the same
 //! decomposition StyleGAN2's `conv2d_resample` uses; the image path's `upsample2d` is one grouped transposed
-//! convolution with the filter.
+//! convolution with the filter. On the CPU backends both FIR passes are the [`super::fir`] op instead of grouped
+//! convolutions (same values, a fast backward).
 
 use super::epilogue::modconv_epilogue;
+use super::fir::upfirdn;
 use super::im2col::conv::{self as columns, columns_of};
 use super::im2col::{host_ops_apply, use_columns};
 use burn::module::Param;
@@ -277,6 +279,9 @@ pub const CONV_CHUNK_BYTES: usize = 64 << 20;
 
 /// Depthwise true convolution with `filter` × 4 and symmetric zero padding `pad` (StyleGAN2 `upfirdn2d`, up = 1).
 pub fn fir_filter(x: Tensor<4>, filter: &Tensor<2>, pad: usize) -> Tensor<4> {
+    if let Some((taps, f)) = host_filter(&x, filter) {
+        return upfirdn(x, &f, taps, 4.0, 1, [pad, pad]);
+    }
     let c = x.dims()[1];
     let [fh, fw] = filter.dims();
     let f = filter.clone().flip([0, 1]).mul_scalar(4.0).reshape([1, 1, fh, fw]).repeat_dim(0, c);
@@ -285,10 +290,25 @@ pub fn fir_filter(x: Tensor<4>, filter: &Tensor<2>, pad: usize) -> Tensor<4> {
 
 /// StyleGAN2's `upsample2d` (×2, filter gain 4): zero insertion, padding (2,1), FIR — one grouped transposed conv.
 pub fn upsample2d(x: Tensor<4>, filter: &Tensor<2>) -> Tensor<4> {
+    if let Some((taps, f)) = host_filter(&x, filter) {
+        // upfirdn2d's padding for up = 2: ((t + 1) / 2, (t − 2) / 2), i.e. (2, 1) for 4 taps.
+        return upfirdn(x, &f, taps, 4.0, 2, [taps.div_ceil(2), taps.saturating_sub(2) / 2]);
+    }
     let c = x.dims()[1];
     let [fh, fw] = filter.dims();
     let f = filter.clone().mul_scalar(4.0).reshape([1, 1, fh, fw]).repeat_dim(0, c);
     conv_transpose2d(x, f, None, ConvTransposeOptions::new([2, 2], [1, 1], [0, 0], [1, 1], c))
+}
+
+/// The filter's host values and side when the [`super::fir`] op applies: a CPU backend and a square filter of at
+/// most [`super::fir::MAX_TAPS`] taps.
+fn host_filter(x: &Tensor<4>, filter: &Tensor<2>) -> Option<(usize, Vec<f32>)> {
+    let [fh, fw] = filter.dims();
+    if fh != fw || !(2..=super::fir::MAX_TAPS).contains(&fh) || !host_ops_apply(&x.device()) {
+        return None;
+    }
+    let values = filter.clone().into_data().convert::<f32>().try_into_vec::<f32>().ok()?;
+    Some((fh, values))
 }
 
 /// Clamps to ±c when a clamp is set.

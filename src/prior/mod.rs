@@ -20,10 +20,12 @@
 pub mod background;
 pub mod bench;
 pub mod camera;
+pub mod colprod;
 pub mod config;
 pub mod decoder;
 pub mod discriminator;
 pub mod epilogue;
+pub mod fir;
 pub mod gan_loss;
 pub mod generator;
 mod host_op;

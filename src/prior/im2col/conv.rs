@@ -1,9 +1,11 @@
-//! The generator's dense convolutions written on [`super::im2col`] columns: the weight matrix times the columns,
-//! the same sum as the burn convolution it replaces (cross-correlation with zero padding), in another order.
+//! The generator's dense convolutions written on [`super::im2col`] columns: the weight matrix times the columns
+//! ([`crate::prior::colprod`]), the same sum as the burn convolution it replaces (cross-correlation with zero
+//! padding), in another order.
 
 use burn::prelude::*;
 
 use super::im2col;
+use crate::prior::colprod::column_product;
 
 /// Dense cross-correlation: x [N, C_in, H, W], weight [C_out, C_in, k, k] over columns with `pad` and input
 /// spacing `stride` → [N, C_out, OH, OW].
@@ -11,14 +13,13 @@ pub fn dense(x: Tensor<4>, weight: Tensor<4>, pad: usize, stride: usize) -> Tens
     let [n, cin, h, w] = x.dims();
     let [cout, _, k, _] = weight.dims();
     let (oh, ow) = out_size(h, w, k, pad, stride);
-    let matrix = weight.reshape([1, cout, cin * k * k]);
+    let matrix = weight.reshape([cout, cin * k * k]);
     let columns = if k == 1 && pad == 0 && stride == 1 {
         x.reshape([n, cin, h * w])
     } else {
         im2col(x, k, pad, stride).reshape([n, cin * k * k, oh * ow])
     };
-    let matrix = if n == 1 { matrix } else { matrix.expand([n, cout, cin * k * k]) };
-    matrix.matmul(columns).reshape([n, cout, oh, ow])
+    column_product(matrix, columns).reshape([n, cout, oh, ow])
 }
 
 /// Output side of a k-window over a side-`h` input with `stride − 1` inserted zeros and `pad` padding.

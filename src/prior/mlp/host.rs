@@ -1,4 +1,4 @@
-//! The CPU arm of the decoder MLP: blocked `sgemm` (matrixmultiply) on row blocks of the samples in parallel,
+//! The CPU arm of the decoder MLP: blocked single-threaded GEMM (the `gemm` crate) on row blocks of the samples in parallel,
 //! softplus from the vectorised loop of [`crate::prior::softplus::host`], and the backward's weight gradients as
 //! per-block partial products summed in block order (deterministic whatever the thread count).
 
@@ -46,49 +46,64 @@ impl Scaled {
 }
 
 /// C [m, n] = A [m, k] · B, with B given as [n, k] (`b_t` true) or [k, n], plus `beta`·C.
+///
+/// Single-threaded on purpose: the callers already run one rayon task per row block, and a threaded GEMM inside
+/// them would oversubscribe the cores (matrixmultiply's own thread pool spins while it waits).
 #[allow(clippy::too_many_arguments)]
 fn gemm(m: usize, k: usize, n: usize, a: &[f32], b: &[f32], b_t: bool, beta: f32, c: &mut [f32]) {
-    let (rsb, csb) = if b_t { (1, k as isize) } else { (n as isize, 1) };
-    // SAFETY: the slices hold m·k, k·n and m·n values laid out with the strides given.
+    debug_assert!(a.len() >= m * k && b.len() >= k * n && c.len() >= m * n);
+    let (rhs_rs, rhs_cs) = if b_t { (1, k as isize) } else { (n as isize, 1) };
+    // SAFETY: the slices hold m·k, k·n and m·n values laid out with the strides given; C does not alias A or B.
     unsafe {
-        matrixmultiply::sgemm(
+        gemm::gemm(
             m,
-            k,
             n,
-            1.0,
-            a.as_ptr(),
-            k as isize,
-            1,
-            b.as_ptr(),
-            rsb,
-            csb,
-            beta,
+            k,
             c.as_mut_ptr(),
-            n as isize,
             1,
+            n as isize,
+            beta != 0.0,
+            a.as_ptr(),
+            1,
+            k as isize,
+            b.as_ptr(),
+            rhs_cs,
+            rhs_rs,
+            beta,
+            1.0,
+            false,
+            false,
+            false,
+            gemm::Parallelism::None,
         );
     }
 }
 
-/// C [m, n] = Aᵀ · B for A [r, m], B [r, n] (a weight gradient over r samples).
+/// C [m, n] = Aᵀ · B for A [r, m], B [r, n] (a weight gradient over r samples), single-threaded like [`gemm`].
 fn gemm_tn(r: usize, m: usize, n: usize, a: &[f32], b: &[f32], c: &mut [f32]) {
-    // SAFETY: A is read as [m, r] with strides (1, m); B as [r, n]; C is [m, n].
+    debug_assert!(a.len() >= r * m && b.len() >= r * n && c.len() >= m * n);
+    // SAFETY: A is read as [m, r] with strides (1, m); B as [r, n]; C is [m, n] and aliases neither.
     unsafe {
-        matrixmultiply::sgemm(
+        gemm::gemm(
             m,
-            r,
             n,
-            1.0,
-            a.as_ptr(),
-            1,
-            m as isize,
-            b.as_ptr(),
-            n as isize,
-            1,
-            0.0,
+            r,
             c.as_mut_ptr(),
-            n as isize,
             1,
+            n as isize,
+            false,
+            a.as_ptr(),
+            m as isize,
+            1,
+            b.as_ptr(),
+            1,
+            n as isize,
+            0.0,
+            1.0,
+            false,
+            false,
+            false,
+            gemm::Parallelism::None,
         );
     }
 }

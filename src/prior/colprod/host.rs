@@ -1,0 +1,117 @@
+//! The CPU arm of [`super::column_product`]: three GEMMs (the `gemm` crate), each with operands laid out so that
+//! its packing reads memory in order. The weight gradient is computed transposed, (columns · Gᵀ), and transposed
+//! back: the direct G · columnsᵀ packs a matrix strided by the pixel count and ran 8–15× slower (2.3 against
+//! 0.24 ms for 32 × 576 × 1024). The batch's weight gradients are summed in batch order, so results do not depend
+//! on the thread count.
+
+/// Sizes of one call: matrix [M, K], columns [N, K, P], product [N, M, P].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ProductDims {
+    /// Batch N.
+    pub n: usize,
+    /// Rows of the matrix (output channels) M.
+    pub m: usize,
+    /// Inner size (input channels × window) K.
+    pub k: usize,
+    /// Columns (output pixels) P.
+    pub p: usize,
+}
+
+/// Work (multiply-adds) below which one thread is used, as burn-flex decides for its own products.
+const PARALLEL_WORK: usize = 192 * 192 * 192;
+
+fn parallelism(work: usize) -> gemm::Parallelism {
+    if work >= PARALLEL_WORK {
+        gemm::Parallelism::Rayon(0)
+    } else {
+        gemm::Parallelism::None
+    }
+}
+
+/// A strided matrix operand: values, row stride, column stride.
+#[derive(Clone, Copy)]
+struct Operand<'a> {
+    values: &'a [f32],
+    row: isize,
+    col: isize,
+}
+
+impl<'a> Operand<'a> {
+    fn row_major(values: &'a [f32], cols: usize) -> Self {
+        Self { values, row: cols as isize, col: 1 }
+    }
+
+    /// The transpose of a row-major matrix with `cols` columns.
+    fn transposed(values: &'a [f32], cols: usize) -> Self {
+        Self { values, row: 1, col: cols as isize }
+    }
+}
+
+/// dst [rows, cols] (row-major) = lhs [rows, inner] · rhs [inner, cols], plus dst when `accumulate`.
+fn product(rows: usize, cols: usize, inner: usize, lhs: Operand, rhs: Operand, dst: &mut [f32], accumulate: bool) {
+    assert!(dst.len() >= rows * cols, "product destination too small");
+    if rows == 0 || cols == 0 {
+        return;
+    }
+    // SAFETY: the operands hold the rows × inner and inner × cols values their strides address (the callers pass
+    // whole matrices of those sizes), and dst is a separate row-major rows × cols buffer.
+    unsafe {
+        gemm::gemm(
+            rows,
+            cols,
+            inner,
+            dst.as_mut_ptr(),
+            1,
+            cols as isize,
+            accumulate,
+            lhs.values.as_ptr(),
+            lhs.col,
+            lhs.row,
+            rhs.values.as_ptr(),
+            rhs.col,
+            rhs.row,
+            1.0,
+            1.0,
+            false,
+            false,
+            false,
+            parallelism(rows * cols * inner),
+        );
+    }
+}
+
+/// matrix [M, K] · columns [N, K, P] → [N, M, P].
+pub fn forward(matrix: &[f32], columns: &[f32], d: ProductDims) -> Vec<f32> {
+    let mut out = vec![0.0f32; d.n * d.m * d.p];
+    if d.k == 0 {
+        return out;
+    }
+    for (dst, cols) in out.chunks_exact_mut((d.m * d.p).max(1)).zip(columns.chunks_exact(d.k * d.p)) {
+        product(d.m, d.p, d.k, Operand::row_major(matrix, d.k), Operand::row_major(cols, d.p), dst, false);
+    }
+    out
+}
+
+/// Gradients for the product's gradient g [N, M, P]: (d matrix [M, K], d columns [N, K, P]).
+pub fn backward(matrix: &[f32], columns: &[f32], g: &[f32], d: ProductDims) -> (Vec<f32>, Vec<f32>) {
+    let mut d_columns = vec![0.0f32; d.n * d.k * d.p];
+    let mut d_matrix_t = vec![0.0f32; d.k * d.m];
+    if d.k * d.p * d.m == 0 {
+        return (vec![0.0; d.m * d.k], d_columns);
+    }
+    for b in 0..d.n {
+        let (cols, gb) = (&columns[b * d.k * d.p..][..d.k * d.p], &g[b * d.m * d.p..][..d.m * d.p]);
+        let dst = &mut d_columns[b * d.k * d.p..][..d.k * d.p];
+        // d columns = matrixᵀ · g.
+        product(d.k, d.p, d.m, Operand::transposed(matrix, d.k), Operand::row_major(gb, d.p), dst, false);
+        // (d matrix)ᵀ += columns · gᵀ.
+        product(d.k, d.m, d.p, Operand::row_major(cols, d.p), Operand::transposed(gb, d.p), &mut d_matrix_t, b > 0);
+    }
+    let mut d_matrix = vec![0.0f32; d.m * d.k];
+    for (i, row) in d_matrix_t.chunks_exact(d.m).enumerate() {
+        for (j, v) in row.iter().enumerate() {
+            d_matrix[j * d.k + i] = *v;
+        }
+    }
+    (d_matrix, d_columns)
+}
