@@ -28,6 +28,7 @@ pub mod epilogue;
 pub mod fir;
 pub mod gan_loss;
 pub mod generator;
+mod host_gemm;
 mod host_op;
 pub mod im2col;
 pub mod layers;

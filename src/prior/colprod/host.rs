@@ -4,6 +4,8 @@
 //! 0.24 ms for 32 × 576 × 1024). The batch's weight gradients are summed in batch order, so results do not depend
 //! on the thread count.
 
+use crate::prior::host_gemm::{product, Operand, Threads};
+
 /// Sizes of one call: matrix [M, K], columns [N, K, P], product [N, M, P].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ProductDims {
@@ -17,69 +19,6 @@ pub struct ProductDims {
     pub p: usize,
 }
 
-/// Work (multiply-adds) below which one thread is used, as burn-flex decides for its own products.
-const PARALLEL_WORK: usize = 192 * 192 * 192;
-
-fn parallelism(work: usize) -> gemm::Parallelism {
-    if work >= PARALLEL_WORK {
-        gemm::Parallelism::Rayon(0)
-    } else {
-        gemm::Parallelism::None
-    }
-}
-
-/// A strided matrix operand: values, row stride, column stride.
-#[derive(Clone, Copy)]
-struct Operand<'a> {
-    values: &'a [f32],
-    row: isize,
-    col: isize,
-}
-
-impl<'a> Operand<'a> {
-    fn row_major(values: &'a [f32], cols: usize) -> Self {
-        Self { values, row: cols as isize, col: 1 }
-    }
-
-    /// The transpose of a row-major matrix with `cols` columns.
-    fn transposed(values: &'a [f32], cols: usize) -> Self {
-        Self { values, row: 1, col: cols as isize }
-    }
-}
-
-/// dst [rows, cols] (row-major) = lhs [rows, inner] · rhs [inner, cols], plus dst when `accumulate`.
-fn product(rows: usize, cols: usize, inner: usize, lhs: Operand, rhs: Operand, dst: &mut [f32], accumulate: bool) {
-    assert!(dst.len() >= rows * cols, "product destination too small");
-    if rows == 0 || cols == 0 {
-        return;
-    }
-    // SAFETY: the operands hold the rows × inner and inner × cols values their strides address (the callers pass
-    // whole matrices of those sizes), and dst is a separate row-major rows × cols buffer.
-    unsafe {
-        gemm::gemm(
-            rows,
-            cols,
-            inner,
-            dst.as_mut_ptr(),
-            1,
-            cols as isize,
-            accumulate,
-            lhs.values.as_ptr(),
-            lhs.col,
-            lhs.row,
-            rhs.values.as_ptr(),
-            rhs.col,
-            rhs.row,
-            1.0,
-            1.0,
-            false,
-            false,
-            false,
-            parallelism(rows * cols * inner),
-        );
-    }
-}
-
 /// matrix [M, K] · columns [N, K, P] → [N, M, P].
 pub fn forward(matrix: &[f32], columns: &[f32], d: ProductDims) -> Vec<f32> {
     let mut out = vec![0.0f32; d.n * d.m * d.p];
@@ -87,7 +26,16 @@ pub fn forward(matrix: &[f32], columns: &[f32], d: ProductDims) -> Vec<f32> {
         return out;
     }
     for (dst, cols) in out.chunks_exact_mut((d.m * d.p).max(1)).zip(columns.chunks_exact(d.k * d.p)) {
-        product(d.m, d.p, d.k, Operand::row_major(matrix, d.k), Operand::row_major(cols, d.p), dst, false);
+        product(
+            d.m,
+            d.p,
+            d.k,
+            Operand::row_major(matrix, d.k),
+            Operand::row_major(cols, d.p),
+            dst,
+            false,
+            Threads::Auto,
+        );
     }
     out
 }
@@ -103,9 +51,27 @@ pub fn backward(matrix: &[f32], columns: &[f32], g: &[f32], d: ProductDims) -> (
         let (cols, gb) = (&columns[b * d.k * d.p..][..d.k * d.p], &g[b * d.m * d.p..][..d.m * d.p]);
         let dst = &mut d_columns[b * d.k * d.p..][..d.k * d.p];
         // d columns = matrixᵀ · g.
-        product(d.k, d.p, d.m, Operand::transposed(matrix, d.k), Operand::row_major(gb, d.p), dst, false);
+        product(
+            d.k,
+            d.p,
+            d.m,
+            Operand::transposed(matrix, d.k),
+            Operand::row_major(gb, d.p),
+            dst,
+            false,
+            Threads::Auto,
+        );
         // (d matrix)ᵀ += columns · gᵀ.
-        product(d.k, d.m, d.p, Operand::row_major(cols, d.p), Operand::transposed(gb, d.p), &mut d_matrix_t, b > 0);
+        product(
+            d.k,
+            d.m,
+            d.p,
+            Operand::row_major(cols, d.p),
+            Operand::transposed(gb, d.p),
+            &mut d_matrix_t,
+            b > 0,
+            Threads::Auto,
+        );
     }
     let mut d_matrix = vec![0.0f32; d.m * d.k];
     for (i, row) in d_matrix_t.chunks_exact(d.m).enumerate() {

@@ -118,18 +118,12 @@ pub fn backward(gy: &[f32], g: Fir) -> Vec<f32> {
             // Padded-input row v = p·up + pad0 reads gy rows v − a, i.e. gp rows v − a + t − 1.
             let v = p * g.up + g.pad[0];
             line.fill(0.0);
+            // Every index below is in range: v ≤ (H − 1)·up + pad0, so v + t − 1 < gh, and pad0 + t − 1 < gw.
             for a in 0..t {
-                let Some(r) = (v + t - 1).checked_sub(a) else { continue };
-                if r >= gh {
-                    continue;
-                }
-                let src_row = &gp[r * gw..][..gw];
+                let src_row = &gp[(v + t - 1 - a) * gw..][..gw];
                 for b in 0..t {
                     // Column u = pad0 + k (k over the span) reads gp column u − b + t − 1.
-                    let Some(c0) = (g.pad[0] + t - 1).checked_sub(b) else { continue };
-                    if c0 >= gw {
-                        continue;
-                    }
+                    let c0 = g.pad[0] + t - 1 - b;
                     let avail = (gw - c0).min(span);
                     axpy(&mut line[..avail], g.tap(a, b), &src_row[c0..c0 + avail]);
                 }

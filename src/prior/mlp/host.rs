@@ -4,10 +4,15 @@
 
 use rayon::prelude::*;
 
+use crate::prior::host_gemm::{product, Operand, Threads};
 use crate::prior::softplus::host::{backward_into, forward_into};
 
 /// Rows (samples) per task.
 const ROWS: usize = 1024;
+
+/// The row blocks already run in parallel, so each product stays on its task's thread: a threaded product inside
+/// them oversubscribed the cores (matrixmultiply's own pool spun while it waited).
+const ONE: Threads = Threads::One;
 
 /// Sizes and the equalised-learning-rate gains of one call.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -45,76 +50,13 @@ impl Scaled {
     }
 }
 
-/// C [m, n] = A [m, k] · B, with B given as [n, k] (`b_t` true) or [k, n], plus `beta`·C.
-///
-/// Single-threaded on purpose: the callers already run one rayon task per row block, and a threaded GEMM inside
-/// them would oversubscribe the cores (matrixmultiply's own thread pool spins while it waits).
-#[allow(clippy::too_many_arguments)]
-fn gemm(m: usize, k: usize, n: usize, a: &[f32], b: &[f32], b_t: bool, beta: f32, c: &mut [f32]) {
-    debug_assert!(a.len() >= m * k && b.len() >= k * n && c.len() >= m * n);
-    let (rhs_rs, rhs_cs) = if b_t { (1, k as isize) } else { (n as isize, 1) };
-    // SAFETY: the slices hold m·k, k·n and m·n values laid out with the strides given; C does not alias A or B.
-    unsafe {
-        gemm::gemm(
-            m,
-            n,
-            k,
-            c.as_mut_ptr(),
-            1,
-            n as isize,
-            beta != 0.0,
-            a.as_ptr(),
-            1,
-            k as isize,
-            b.as_ptr(),
-            rhs_cs,
-            rhs_rs,
-            beta,
-            1.0,
-            false,
-            false,
-            false,
-            gemm::Parallelism::None,
-        );
-    }
-}
-
-/// C [m, n] = Aᵀ · B for A [r, m], B [r, n] (a weight gradient over r samples), single-threaded like [`gemm`].
-fn gemm_tn(r: usize, m: usize, n: usize, a: &[f32], b: &[f32], c: &mut [f32]) {
-    debug_assert!(a.len() >= r * m && b.len() >= r * n && c.len() >= m * n);
-    // SAFETY: A is read as [m, r] with strides (1, m); B as [r, n]; C is [m, n] and aliases neither.
-    unsafe {
-        gemm::gemm(
-            m,
-            n,
-            r,
-            c.as_mut_ptr(),
-            1,
-            n as isize,
-            false,
-            a.as_ptr(),
-            m as isize,
-            1,
-            b.as_ptr(),
-            1,
-            n as isize,
-            0.0,
-            1.0,
-            false,
-            false,
-            false,
-            gemm::Parallelism::None,
-        );
-    }
-}
-
 /// The pre-activation x·W0ᵀ + b0 of `rows` samples.
 fn pre_activation(x: &[f32], p: &Scaled, s: &MlpShape, rows: usize) -> Vec<f32> {
     let mut pre = vec![0.0f32; rows * s.h];
     for row in pre.chunks_exact_mut(s.h) {
         row.copy_from_slice(&p.b0);
     }
-    gemm(rows, s.c, s.h, x, &p.w0, true, 1.0, &mut pre);
+    product(rows, s.h, s.c, Operand::row_major(x, s.c), Operand::transposed(&p.w0, s.c), &mut pre, true, ONE);
     pre
 }
 
@@ -129,7 +71,7 @@ pub fn forward(x: &[f32], p: &Scaled, s: &MlpShape) -> Vec<f32> {
         for row in yb.chunks_exact_mut(s.k) {
             row.copy_from_slice(&p.b1);
         }
-        gemm(rows, s.h, s.k, &hidden, &p.w1, true, 1.0, yb);
+        product(rows, s.k, s.h, Operand::row_major(&hidden, s.h), Operand::transposed(&p.w1, s.h), yb, true, ONE);
     });
     y
 }
@@ -147,17 +89,35 @@ pub fn backward(x: &[f32], p: &Scaled, gy: &[f32], s: &MlpShape) -> [Vec<f32>; 5
             let mut hidden = vec![0.0f32; pre.len()];
             forward_into(&mut hidden, &pre);
             let mut dw1 = vec![0.0f32; s.k * s.h];
-            gemm_tn(rows, s.k, s.h, gb, &hidden, &mut dw1);
+            product(
+                s.k,
+                s.h,
+                rows,
+                Operand::transposed(gb, s.k),
+                Operand::row_major(&hidden, s.h),
+                &mut dw1,
+                false,
+                ONE,
+            );
             let db1 = column_sums(gb, s.k);
             let mut dh = vec![0.0f32; rows * s.h];
-            gemm(rows, s.k, s.h, gb, &p.w1, false, 0.0, &mut dh);
+            product(rows, s.h, s.k, Operand::row_major(gb, s.k), Operand::row_major(&p.w1, s.h), &mut dh, false, ONE);
             let mut dpre = vec![0.0f32; rows * s.h];
             backward_into(&mut dpre, &pre, &dh);
             let mut dw0 = vec![0.0f32; s.h * s.c];
-            gemm_tn(rows, s.h, s.c, &dpre, xb, &mut dw0);
+            product(s.h, s.c, rows, Operand::transposed(&dpre, s.h), Operand::row_major(xb, s.c), &mut dw0, false, ONE);
             let db0 = column_sums(&dpre, s.h);
             let mut dx = vec![0.0f32; rows * s.c];
-            gemm(rows, s.h, s.c, &dpre, &p.w0, false, 0.0, &mut dx);
+            product(
+                rows,
+                s.c,
+                s.h,
+                Operand::row_major(&dpre, s.h),
+                Operand::row_major(&p.w0, s.c),
+                &mut dx,
+                false,
+                ONE,
+            );
             (dx, [dw0, db0, dw1, db1])
         })
         .collect();
