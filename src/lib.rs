@@ -15,7 +15,7 @@
 //! [`failpoint`] lets tests crash the process. [`batch`] runs many subjects' fits on Slurm or a local process pool, and
 //! [`preempt`] turns a cluster's SIGUSR1 into a checkpoint.
 //! [`wgsl`] launches the hand-written WGSL passes of the renderer and the generator, and [`bench_util`] holds what
-//! the two benchmarks share.
+//! the two benchmarks share; [`workers`] runs a command on a worker of a rayon pool.
 
 pub mod animate;
 pub mod asa;
@@ -42,3 +42,4 @@ pub mod ssg;
 pub mod tensor_ops;
 pub mod view;
 pub mod wgsl;
+pub mod workers;

@@ -4,7 +4,7 @@ use clap::Parser;
 
 fn main() {
     let cli = avatarback::cli::Cli::parse();
-    if let Err(err) = avatarback::cli::run(cli) {
+    if let Err(err) = avatarback::workers::run_on_pool(|| avatarback::cli::run(cli)) {
         eprintln!("error: {}", avatarback::error::one_line(&format!("{err:#}")));
         std::process::exit(avatarback::error::exit_code(&err));
     }

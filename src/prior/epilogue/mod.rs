@@ -24,7 +24,7 @@ use burn::prelude::*;
 
 pub use host::EpilogueShape;
 
-use super::host_op::{constant_output, read_host, write_host};
+use super::host_op::{constant_output, read_host, write_host, HostData};
 
 /// The op's tensor inputs.
 #[derive(ExtensionType, Debug, Clone)]
@@ -89,13 +89,13 @@ pub fn modconv_epilogue(
     Tensor::<4>::from_dispatch(Dispatch::modconv_epilogue(t, shape))
 }
 
-/// The host copies of the inputs.
+/// The inputs' values on the host.
 struct HostInputs {
-    x: Vec<f32>,
-    demod: Vec<f32>,
-    noise: Vec<f32>,
+    x: HostData,
+    demod: HostData,
+    noise: HostData,
     strength: f32,
-    bias: Vec<f32>,
+    bias: HostData,
 }
 
 impl HostInputs {
