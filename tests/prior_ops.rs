@@ -2,7 +2,7 @@
 //! finite differences, wgpu), the im2col columns (a hand-built reference, wgpu) and the convolutions on them
 //! through the column product (burn's own convolutions, every gradient; the product's wgpu arm), the FIR
 //! resampling (burn's grouped convolutions, wgpu), the decoder MLP and the modulated convolution's epilogue (the
-//! composed burn ops, every gradient).
+//! composed burn ops, every gradient), and the fused Adam update (the f64 formulas over three steps).
 
 use avatarback::prior::im2col::{conv::dense, im2col};
 use avatarback::prior::softplus::softplus;
@@ -352,4 +352,43 @@ fn column_product_on_wgpu_matches_the_cpu() {
     assert_close("wgpu column product", &gy, &cy, 1e-6);
     assert_close("wgpu column product d matrix", &gm, &cm, 1e-6);
     assert_close("wgpu column product d columns", &gc, &cc, 1e-6);
+}
+
+#[test]
+fn fused_adam_updates_match_the_f64_formulas_over_three_steps() {
+    use avatarback::prior::optim::Adam;
+    // More than two parallel blocks of the host kernel, plus an odd tail.
+    let n = 70_001;
+    let device = Device::flex().autodiff();
+    let x0 = host(seeded([n], 41, &device));
+    let c = host(seeded([n], 42, &device));
+    let c_t = Tensor::<1>::from_data(TensorData::new(c.clone(), [n]), &device);
+    let mut w = Tensor::<1>::from_data(TensorData::new(x0.clone(), [n]), &device).require_grad();
+    let mut adam = Adam::new();
+    let lr = 0.01;
+    // loss = Σ c·w + ½ Σ w², so the gradient c + w changes every step.
+    let (mut x, mut m, mut v) = (x0.iter().map(|&a| a as f64).collect::<Vec<_>>(), vec![0.0f64; n], vec![0.0f64; n]);
+    // The decays as the f32 optimiser holds them (1 − 0.999 in f32 is 0.00099998713).
+    let (b1, b2) = (0.9f32 as f64, 0.999f32 as f64);
+    let (t1, t2) = ((1.0 - 0.9f32) as f64, (1.0 - 0.999f32) as f64);
+    for t in 1..=3 {
+        let loss = (w.clone() * c_t.clone()).sum() + (w.clone() * w.clone()).sum().mul_scalar(0.5);
+        let grads = loss.backward();
+        adam.begin_step();
+        w = adam.step_tensor("w", w.clone(), &grads, lr);
+        for i in 0..n {
+            let g = c[i] as f64 + x[i];
+            m[i] = b1 * m[i] + t1 * g;
+            v[i] = b2 * v[i] + t2 * g * g;
+            let (c1, c2) = ((1.0 - 0.9f32.powi(t)) as f64, (1.0 - 0.999f32.powi(t)) as f64);
+            let update = (m[i] / c1) / ((v[i] / c2).sqrt() + 1e-8);
+            x[i] -= lr as f64 * update;
+        }
+    }
+    let f32s = |v: &[f64]| v.iter().map(|&a| a as f32).collect::<Vec<_>>();
+    assert_close("parameter", &host(w), &f32s(&x), 1e-5);
+    let state = adam.export();
+    let (m_got, v_got) = &state.moments["w"];
+    assert_close("first moment", m_got, &f32s(&m), 1e-5);
+    assert_close("second moment", v_got, &f32s(&v), 1e-5);
 }

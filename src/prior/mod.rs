@@ -17,6 +17,7 @@
 //! the decoder MLP ([`mlp`]) and the modulated convolution's epilogue ([`epilogue`]); `host_op` holds what
 //! their CPU arms share.
 
+pub mod adam_step;
 pub mod background;
 pub mod bench;
 pub mod camera;

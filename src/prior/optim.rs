@@ -12,6 +12,9 @@ use burn::module::{Module, ModuleMapper, Param, ParamId};
 use burn::prelude::*;
 use burn::tensor::Gradients;
 
+use super::adam_step::{adam_step, AdamHyper};
+use super::im2col::host_ops_apply;
+
 /// Adam state for a set of parameters (keyed by parameter id) and free tensors (keyed by a name).
 #[derive(Debug)]
 pub struct Adam {
@@ -112,11 +115,24 @@ impl Adam {
             Some((m, v)) => (m, v),
             None => (g1.zeros_like(), g1.zeros_like()),
         };
-        let m = m.mul_scalar(self.beta1) + g1.clone().mul_scalar(1.0 - self.beta1);
-        let v = v.mul_scalar(self.beta2) + g1.square().mul_scalar(1.0 - self.beta2);
         let t = self.step.max(1);
         let bc1 = 1.0 - self.beta1.powi(t);
         let bc2 = 1.0 - self.beta2.powi(t);
+        if host_ops_apply(&x.device()) {
+            let h = AdamHyper {
+                beta1: self.beta1,
+                beta2: self.beta2,
+                eps: self.eps,
+                lr,
+                correction1: bc1,
+                correction2: bc2,
+            };
+            let [x, m, v] = adam_step(x.reshape([n]), g1, m, v, h);
+            self.moments.insert(key, (m, v));
+            return x.reshape(shape);
+        }
+        let m = m.mul_scalar(self.beta1) + g1.clone().mul_scalar(1.0 - self.beta1);
+        let v = v.mul_scalar(self.beta2) + g1.square().mul_scalar(1.0 - self.beta2);
         let update = m.clone().div_scalar(bc1) / v.clone().div_scalar(bc2).sqrt().add_scalar(self.eps);
         self.moments.insert(key, (m, v));
         x - update.mul_scalar(lr).reshape(shape)
