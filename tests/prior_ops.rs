@@ -2,7 +2,8 @@
 //! finite differences, wgpu), the im2col columns (a hand-built reference, wgpu) and the convolutions on them
 //! through the column product (burn's own convolutions, every gradient; the product's wgpu arm), the FIR
 //! resampling (burn's grouped convolutions, wgpu), the decoder MLP and the modulated convolution's epilogue (the
-//! composed burn ops, every gradient), and the fused Adam update (the f64 formulas over three steps).
+//! composed burn ops, every gradient), the renderer's compositing (the composed merge and march, every gradient,
+//! an empty ray and a white background), and the fused Adam update (the f64 formulas over three steps).
 
 use avatarback::prior::im2col::{conv::dense, im2col};
 use avatarback::prior::softplus::softplus;
@@ -391,4 +392,64 @@ fn fused_adam_updates_match_the_f64_formulas_over_three_steps() {
     let (m_got, v_got) = &state.moments["w"];
     assert_close("first moment", m_got, &f32s(&m), 1e-5);
     assert_close("second moment", v_got, &f32s(&v), 1e-5);
+}
+
+/// A merge plan of `rays` rays with `sc` evenly spaced coarse and `sf` scattered fine depths each.
+fn ray_plan(
+    rays: usize,
+    sc: usize,
+    sf: usize,
+    channels: usize,
+    white_back: bool,
+) -> avatarback::prior::composite::RayPlan {
+    let (mut order, mut depths) = (Vec::new(), Vec::new());
+    for ray in 0..rays {
+        let coarse = (0..sc).map(|j| 2.25 + 1.05 * j as f32 / (sc - 1) as f32);
+        let fine = (0..sf).map(|j| 2.3 + ((ray * 7 + j * 13) % 29) as f32 * 0.034);
+        let mut all: Vec<(f32, u32)> = coarse.chain(fine).zip(0u32..).collect();
+        all.sort_by(|a, b| a.0.total_cmp(&b.0));
+        depths.extend(all.iter().map(|p| p.0));
+        order.extend(all.iter().map(|p| p.1));
+    }
+    let range = depths.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &t| (a.min(t), b.max(t)));
+    avatarback::prior::composite::RayPlan { rays, coarse: sc, fine: sf, channels, order, depths, range, white_back }
+}
+
+#[test]
+fn composite_op_matches_the_composed_merge_and_march_with_gradients() {
+    use avatarback::prior::composite::{composed, composite_fused};
+    // 2 cameras × 37 rays: more than one parallel task of rays, with a partial last one.
+    let (n, r, sc, sf, c) = (2, 37, 6, 5, 4);
+    let rays = n * r;
+    let device = Device::flex().autodiff();
+    // Ray 3 is cropped everywhere (density −1000): an empty ray, whose depth is the far end of the range.
+    let offset = |s: usize| {
+        let v: Vec<f32> = (0..rays * s).map(|i| if i / s == 3 { -1e3 } else { 0.0 }).collect();
+        Tensor::<2>::from_data(TensorData::new(v, [rays * s, 1]), &device)
+    };
+    let (off_c, off_f) = (offset(sc), offset(sf));
+    for white_back in [false, true] {
+        let plan = ray_plan(rays, sc, sf, c, white_back);
+        let split = |t: &[Tensor<2>]| {
+            let colors = [t[0].clone().reshape([n, r * sc, c]), t[1].clone().reshape([n, r * sf, c])];
+            // Densities from −10 to 10, so some intervals are opaque and some empty.
+            let sigma = |x: &Tensor<2>, off: &Tensor<2>, s: usize| {
+                (x.clone().mul_scalar(6.0) + off.clone()).reshape([n, r * s, 1])
+            };
+            (colors, [sigma(&t[2], &off_c, sc), sigma(&t[3], &off_f, sf)])
+        };
+        let join = |(rgb, depth, opacity): (Tensor<3>, Tensor<3>, Tensor<3>)| {
+            Tensor::cat(vec![rgb, depth, opacity], 2).reshape([rays, c + 2])
+        };
+        let fused = |t: &[Tensor<2>]| {
+            let (colors, sigma) = split(t);
+            join(composite_fused(colors, sigma, plan.clone(), n))
+        };
+        let reference = |t: &[Tensor<2>]| {
+            let (colors, sigma) = split(t);
+            join(composed::composite(colors, sigma, &plan, n))
+        };
+        let shapes = [vec![rays * sc, c], vec![rays * sf, c], vec![rays * sc, 1], vec![rays * sf, 1]];
+        fused_matches_composed(&format!("composite, white_back {white_back}"), &shapes, fused, reference, 2e-5);
+    }
 }

@@ -22,6 +22,7 @@ pub mod background;
 pub mod bench;
 pub mod camera;
 pub mod colprod;
+pub mod composite;
 pub mod config;
 pub mod decoder;
 pub mod discriminator;

@@ -14,14 +14,16 @@
 //! * Crop: samples with |x| or |z| beyond (0.5 − triplane_crop)·box_warp get density −1000.
 
 use burn::prelude::*;
-use burn::tensor::{Bool, Int, TensorData};
+use burn::tensor::{Bool, TensorData};
 use rand::Rng;
 
+use super::composite::host::ray_weights;
+use super::composite::{composite, RayPlan};
 use super::config::{RenderSettings, Sampling};
 use super::decoder::Decoder;
-use super::layers::softplus;
 use super::trigrid::trigrid_sample;
-use crate::tensor_ops::select_rows;
+
+pub use super::composite::composed::{composite_weights, interval_weights};
 
 /// The rendered rays of a batch.
 #[derive(Debug, Clone)]
@@ -225,19 +227,14 @@ pub fn render_chunked(
         let rc = k1 - k0;
         let t = ray_rows(&coarse, n, r, sc, k0, k1);
         let (sig_c, feat_c) = run_model(&planes, decoder, &sub_rays(k0, k1), &t, sc, s, &device);
-        let coarse_t = host_tensor(&t, [n, rc, sc, 1], &device);
-        let (_, _, w_coarse) = march(
-            feat_c.clone().reshape([n, rc, sc, cf]),
-            sig_c.clone().reshape([n, rc, sc, 1]),
-            (0.0, 0.0),
-            coarse_t,
-            [n, rc, sc],
-            s,
-        );
-        let wv = w_coarse.into_data().convert::<f32>().try_into_vec::<f32>().expect("f32 weights");
+        // The coarse weights only place the importance samples (no gradient): marched on the host.
+        let sigma = sig_c.clone().into_data().convert::<f32>().try_into_vec::<f32>().expect("f32 densities");
         for b in 0..n {
-            w_host[(b * r + k0) * (sc - 1)..(b * r + k1) * (sc - 1)]
-                .copy_from_slice(&wv[b * rc * (sc - 1)..(b + 1) * rc * (sc - 1)]);
+            for k in 0..rc {
+                let ray = b * rc + k;
+                let w = ray_weights(&sigma[ray * sc..(ray + 1) * sc], &t[ray * sc..(ray + 1) * sc]);
+                w_host[(b * r + k0 + k) * (sc - 1)..(b * r + k0 + k + 1) * (sc - 1)].copy_from_slice(&w);
+            }
         }
         coarse_out.push((sig_c, feat_c));
     }
@@ -257,38 +254,35 @@ pub fn render_chunked(
     // The depth clamp spans every sample of the batch, whatever the chunk.
     let range = coarse.iter().chain(&fine).fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &t| (a.min(t), b.max(t)));
 
-    let st = sc + sf;
     let (mut features, mut depths, mut weights) = (Vec::new(), Vec::new(), Vec::new());
     for (&(k0, k1), (sig_c, feat_c)) in ranges.iter().zip(coarse_out) {
         let rc = k1 - k0;
         let tc = ray_rows(&coarse, n, r, sc, k0, k1);
         let tf = ray_rows(&fine, n, r, sf, k0, k1);
         let (sig_f, feat_f) = run_model(&planes, decoder, &sub_rays(k0, k1), &tf, sf, s, &device);
-        let (all_depths, order) = merge_sorted(&tc, &tf, n * rc, sc, sf);
-        let idx = Tensor::<1, Int>::from_data(TensorData::new(order, [n * rc * st]), &device);
-        let feats = Tensor::cat(vec![feat_c.reshape([n * rc, sc, cf]), feat_f.reshape([n * rc, sf, cf])], 1)
-            .reshape([n * rc * st, cf]);
-        let feats = select_rows(feats, idx.clone()).reshape([n, rc, st, cf]);
-        let sigmas = Tensor::cat(vec![sig_c.reshape([n * rc, sc, 1]), sig_f.reshape([n * rc, sf, 1])], 1)
-            .reshape([n * rc * st, 1]);
-        let sigmas = select_rows(sigmas, idx).reshape([n, rc, st, 1]);
-        let depth_t = host_tensor(&all_depths, [n, rc, st, 1], &device);
-        let (f, dep, wt) = march(feats, sigmas, range, depth_t, [n, rc, st], s);
+        let (depths_sorted, order) = merge_sorted(&tc, &tf, n * rc, sc, sf);
+        let plan = RayPlan {
+            rays: n * rc,
+            coarse: sc,
+            fine: sf,
+            channels: cf,
+            order,
+            depths: depths_sorted,
+            range,
+            white_back: s.white_back,
+        };
+        let (f, dep, opacity) = composite([feat_c, feat_f], [sig_c, sig_f], plan, n);
         features.push(f);
         depths.push(dep);
-        weights.push(wt.sum_dim(2).reshape([n, rc, 1]));
+        weights.push(opacity);
     }
     let join = |mut v: Vec<Tensor<3>>| if v.len() == 1 { v.pop().unwrap() } else { Tensor::cat(v, 1) };
     RenderOutput { features: join(features), depth: join(depths), weights: join(weights) }
 }
 
-fn host_tensor<const D: usize>(data: &[f32], shape: [usize; D], device: &Device) -> Tensor<D> {
-    Tensor::from_data(TensorData::new(data.to_vec(), shape), device)
-}
-
-/// Sorts each ray's coarse ∪ fine depths; returns the sorted depths and the flat gather indices into the
-/// concatenation [coarse | fine] of every ray.
-fn merge_sorted(coarse: &[f32], fine: &[f32], rays: usize, sc: usize, sf: usize) -> (Vec<f32>, Vec<i64>) {
+/// Sorts each ray's coarse ∪ fine depths; returns the sorted depths and, for every ray, the indices of its sorted
+/// samples into that ray's [coarse | fine].
+fn merge_sorted(coarse: &[f32], fine: &[f32], rays: usize, sc: usize, sf: usize) -> (Vec<f32>, Vec<u32>) {
     let st = sc + sf;
     let mut depths = Vec::with_capacity(rays * st);
     let mut order = Vec::with_capacity(rays * st);
@@ -300,7 +294,7 @@ fn merge_sorted(coarse: &[f32], fine: &[f32], rays: usize, sc: usize, sf: usize)
         local.sort_by(|a, b| a.0.total_cmp(&b.0));
         for &(t, k) in &local {
             depths.push(t);
-            order.push((ray * st + k) as i64);
+            order.push(k as u32);
         }
     }
     (depths, order)
@@ -338,53 +332,4 @@ fn run_model(
     let (sigma, feat) = decoder.forward(trigrid_sample(planes.clone(), coords));
     let mask = Tensor::<3, Bool>::from_data(TensorData::new(crop, [n, m, 1]), device);
     (sigma.mask_fill(mask, -1e3), feat)
-}
-
-/// Composites samples: colours [N, R, S, C], densities [N, R, S, 1], depths [N, R, S, 1] with `(lo, hi)` the depth
-/// range of the whole batch (the clamp of the expected depth) → (features [N, R, C], depth [N, R, 1],
-/// weights [N, R, S − 1, 1]).
-fn march(
-    colors: Tensor<4>,
-    densities: Tensor<4>,
-    (lo, hi): (f32, f32),
-    depths: Tensor<4>,
-    [n, r, s]: [usize; 3],
-    settings: &RenderSettings,
-) -> (Tensor<3>, Tensor<3>, Tensor<4>) {
-    let c = colors.dims()[3];
-    let mid = |x: Tensor<4>| (x.clone().narrow(2, 0, s - 1) + x.narrow(2, 1, s - 1)).mul_scalar(0.5);
-    let deltas = depths.clone().narrow(2, 1, s - 1) - depths.clone().narrow(2, 0, s - 1);
-    let colors_mid = mid(colors);
-    let sigma = softplus(mid(densities).sub_scalar(1.0));
-    let depths_mid = mid(depths);
-    let weights = interval_weights(sigma, deltas);
-    let rgb = (weights.clone() * colors_mid).sum_dim(2).reshape([n, r, c]);
-    let total = weights.clone().sum_dim(2).reshape([n, r, 1]);
-    let empty = total.clone().equal_elem(0.0);
-    let num = (weights.clone() * depths_mid).sum_dim(2).reshape([n, r, 1]);
-    let depth = (num / total.clone().mask_fill(empty.clone(), 1.0)).mask_fill(empty, hi).clamp(lo, hi);
-    let rgb = if settings.white_back { rgb + total.neg().add_scalar(1.0) } else { rgb };
-    (rgb, depth, weights)
-}
-
-/// Compositing weights w = α·T of intervals with densities σ [N, R, S−1, 1] (after the softplus) and lengths δ.
-pub fn interval_weights(sigma: Tensor<4>, deltas: Tensor<4>) -> Tensor<4> {
-    let [n, r, _, _] = sigma.dims();
-    let alpha = (sigma * deltas).neg().exp().neg().add_scalar(1.0);
-    let ones = Tensor::<4>::ones([n, r, 1, 1], &alpha.device());
-    let shifted = Tensor::cat(vec![ones, alpha.clone().neg().add_scalar(1.0 + 1e-10)], 2);
-    let s1 = alpha.dims()[2];
-    let transmittance = shifted.cumprod(2).narrow(2, 0, s1);
-    alpha * transmittance
-}
-
-/// The weights of one ray bundle with raw densities [N, R, S, 1] at host `depths` (S): midpoint densities, PanoHead's
-/// softplus(σ − 1), then [`interval_weights`]. Exposed for tests of the compositing.
-pub fn composite_weights(densities: Tensor<4>, depths: &[f32]) -> Tensor<4> {
-    let [n, r, s, _] = densities.dims();
-    let device = densities.device();
-    let deltas: Vec<f32> = (0..n * r).flat_map(|_| depths.windows(2).map(|w| w[1] - w[0])).collect();
-    let deltas = Tensor::<4>::from_data(TensorData::new(deltas, [n, r, s - 1, 1]), &device);
-    let mid = (densities.clone().narrow(2, 0, s - 1) + densities.narrow(2, 1, s - 1)).mul_scalar(0.5);
-    interval_weights(softplus(mid.sub_scalar(1.0)), deltas)
 }
