@@ -632,6 +632,14 @@ fn trigrid_op_autodiff_matches_finite_differences_of_its_forward() {
     assert!(np.iter().any(|v| v.abs() > 1e-2) && nc.iter().any(|v| v.abs() > 1e-2));
     assert_close("d planes vs finite differences", &gp, &np, 1e-3);
     assert_close("d coords vs finite differences", &gc, &nc, 1e-2);
+    // Constant coordinates (the renderer's rays) take the planes-only backward.
+    let fixed = Tensor::<3>::from_data(TensorData::new(cv.clone(), [1, dims.m, 3]), &device);
+    let grads = (trigrid_sample(planes.clone(), fixed) * weights_again(&wv, dims, &device)).sum().backward();
+    assert_close("d planes at constant coords vs finite differences", &host(planes.grad(&grads).unwrap()), &np, 1e-3);
+}
+
+fn weights_again(wv: &[f32], dims: GridDims, device: &Device) -> Tensor<3> {
+    Tensor::<3>::from_data(TensorData::new(wv.to_vec(), [1, dims.m, dims.c]), device)
 }
 
 #[test]
@@ -652,6 +660,9 @@ fn trigrid_wgpu_matches_cpu() {
     assert_close("wgpu forward", &host(out), &forward_host(&pv, &cv, dims), 1e-5);
     assert_close("wgpu d planes", &host(planes.grad(&grads).unwrap()), &gp, 1e-5);
     assert_close("wgpu d coords", &host(coords.grad(&grads).unwrap()), &gc, 1e-4);
+    let fixed = Tensor::<3>::from_data(TensorData::new(cv.clone(), [1, dims.m, 3]), &ad);
+    let grads = (trigrid_sample(planes.clone(), fixed) * weights_again(&gv, dims, &ad)).sum().backward();
+    assert_close("wgpu d planes at constant coords", &host(planes.grad(&grads).unwrap()), &gp, 1e-5);
 }
 
 #[test]

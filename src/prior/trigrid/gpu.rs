@@ -13,7 +13,7 @@ use burn::tensor::DType;
 use cubecl::server::Handle;
 use cubecl::CubeDim;
 
-use super::{host_backward, host_forward, GridDims, TrigridOps};
+use super::{host_backward, host_backward_planes, host_forward, GridDims, TrigridOps};
 use crate::wgsl::{groups_1d, launch, tensor_like, upload, upload_uniform, wgsl_uniform, WgslPass, F32, WG};
 
 const COMMON: &str = include_str!("../../../shaders/prior_trigrid_common.wgsl");
@@ -100,16 +100,39 @@ impl TrigridOps for CubeBackend {
         }
         let (planes, coords, grad) = (into_contiguous(planes), into_contiguous(coords), into_contiguous(grad));
         let dims = GridDims::from_shapes(planes.shape().as_slice(), coords.shape().as_slice());
-        let gplanes = output(&planes, planes.shape().to_vec(), true);
+        let gplanes = plane_pass(&planes, &coords, &grad, &dims);
         let gcoords = output(&planes, coords.shape().to_vec(), false);
-        let inf = info(&planes, &dims);
-        let buffers = vec![coords.handle.clone(), grad.handle.clone(), gplanes.handle.clone(), inf.clone()];
-        run(&planes, pass("prior_trigrid_backward_planes", BACKWARD_PLANES), dims.n * dims.m * dims.c, buffers);
-        let buffers =
-            vec![planes.handle.clone(), coords.handle.clone(), grad.handle.clone(), gcoords.handle.clone(), inf];
+        let buffers = vec![
+            planes.handle.clone(),
+            coords.handle.clone(),
+            grad.handle.clone(),
+            gcoords.handle.clone(),
+            info(&planes, &dims),
+        ];
         run(&planes, pass("prior_trigrid_backward_coords", BACKWARD_COORDS), dims.n * dims.m, buffers);
         (gplanes, gcoords)
     }
+
+    fn trigrid_sample_backward_planes(
+        planes: FloatTensor<Self>,
+        coords: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+    ) -> FloatTensor<Self> {
+        if !all_f32(&[&planes, &coords, &grad]) {
+            return host_backward_planes::<Self>(coords, grad, planes.shape().to_vec());
+        }
+        let (planes, coords, grad) = (into_contiguous(planes), into_contiguous(coords), into_contiguous(grad));
+        let dims = GridDims::from_shapes(planes.shape().as_slice(), coords.shape().as_slice());
+        plane_pass(&planes, &coords, &grad, &dims)
+    }
+}
+
+/// The planes' gradient pass (atomic scatter of every sample's gradient into its corners).
+fn plane_pass(planes: &CubeTensor, coords: &CubeTensor, grad: &CubeTensor, dims: &GridDims) -> CubeTensor {
+    let gplanes = output(planes, planes.shape().to_vec(), true);
+    let buffers = vec![coords.handle.clone(), grad.handle.clone(), gplanes.handle.clone(), info(planes, dims)];
+    run(planes, pass("prior_trigrid_backward_planes", BACKWARD_PLANES), dims.n * dims.m * dims.c, buffers);
+    gplanes
 }
 
 #[cfg(test)]

@@ -214,26 +214,31 @@ fn coord_gradient(cl: &[f32], p: [f32; 3], g: &[f32], b: usize, dims: &GridDims)
 
 /// CPU backward on host slices: (d planes [N·3, C, D, H, W], d coords [N, M, 3]).
 pub fn backward_host(planes: &[f32], coords: &[f32], grad: &[f32], dims: GridDims) -> (Vec<f32>, Vec<f32>) {
-    let GridDims { n, c, d, h, w, m } = dims;
+    rayon::join(|| plane_gradient(coords, grad, dims), || coord_gradients(planes, coords, grad, dims))
+}
+
+/// The planes' part of [`backward_host`] alone, for samples at constant coordinates (the renderer's rays).
+pub fn plane_gradient(coords: &[f32], grad: &[f32], dims: GridDims) -> Vec<f32> {
+    let GridDims { n, c, d, h, w, .. } = dims;
     let v = d * h * w;
-    let cl = transpose_each(planes, c, v);
     let mut gcl = vec![0.0f32; n * 3 * v * c];
+    gcl.par_chunks_mut((v * c).max(1))
+        .enumerate()
+        .for_each(|(bp, dst)| scatter_plane(coords, grad, bp / 3, bp % 3, &dims, dst));
+    transpose_each(&gcl, v, c)
+}
+
+/// The coordinates' part of [`backward_host`]: d coords [N, M, 3].
+fn coord_gradients(planes: &[f32], coords: &[f32], grad: &[f32], dims: GridDims) -> Vec<f32> {
+    let GridDims { n, c, d, h, w, m } = dims;
+    let cl = transpose_each(planes, c, d * h * w);
     let mut gcoords = vec![0.0f32; n * m * 3];
-    rayon::join(
-        || {
-            gcl.par_chunks_mut((v * c).max(1))
-                .enumerate()
-                .for_each(|(bp, dst)| scatter_plane(coords, grad, bp / 3, bp % 3, &dims, dst));
-        },
-        || {
-            gcoords.par_chunks_mut(3 * POINTS_PER_TASK).enumerate().for_each(|(task, rows)| {
-                for (j, dst) in rows.chunks_exact_mut(3).enumerate() {
-                    let pt = task * POINTS_PER_TASK + j;
-                    let g = &grad[pt * c..(pt + 1) * c];
-                    dst.copy_from_slice(&coord_gradient(&cl, point(coords, pt), g, pt / m, &dims));
-                }
-            });
-        },
-    );
-    (transpose_each(&gcl, v, c), gcoords)
+    gcoords.par_chunks_mut(3 * POINTS_PER_TASK).enumerate().for_each(|(task, rows)| {
+        for (j, dst) in rows.chunks_exact_mut(3).enumerate() {
+            let pt = task * POINTS_PER_TASK + j;
+            let g = &grad[pt * c..(pt + 1) * c];
+            dst.copy_from_slice(&coord_gradient(&cl, point(coords, pt), g, pt / m, &dims));
+        }
+    });
+    gcoords
 }

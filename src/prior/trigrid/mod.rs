@@ -37,6 +37,12 @@ pub trait TrigridOps: burn::backend::Backend {
         coords: FloatTensor<Self>,
         grad: FloatTensor<Self>,
     ) -> (FloatTensor<Self>, FloatTensor<Self>);
+    /// The planes' gradient alone, for samples at constant coordinates.
+    fn trigrid_sample_backward_planes(
+        planes: FloatTensor<Self>,
+        coords: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+    ) -> FloatTensor<Self>;
 }
 
 /// Samples the tri-grid: planes [N·3, C, D, H, W], coords [N, M, 3] (already scaled to [−1, 1]) → [N, M, C].
@@ -72,7 +78,7 @@ impl GridDims {
 }
 
 pub(crate) use super::host_op::{constant_output, read_host, write_host};
-pub use host::{backward_host, forward_host};
+pub use host::{backward_host, forward_host, plane_gradient};
 
 /// The host implementation for any backend (flex, ndarray; wgpu falls back to it only in tests of the fallback).
 pub(crate) fn host_forward<B: burn::backend::Backend>(
@@ -101,6 +107,19 @@ pub(crate) fn host_backward<B: burn::backend::Backend>(
     (write_host::<B>(gp, ps, &device), write_host::<B>(gc, cs, &device))
 }
 
+/// Host backward of the planes alone (constant coordinates) for any backend.
+pub(crate) fn host_backward_planes<B: burn::backend::Backend>(
+    coords: FloatTensor<B>,
+    grad: FloatTensor<B>,
+    plane_shape: Vec<usize>,
+) -> FloatTensor<B> {
+    let device = coords.device();
+    let (cs, cd) = read_host::<B>(coords);
+    let (_, gd) = read_host::<B>(grad);
+    let dims = GridDims::from_shapes(&plane_shape, &cs);
+    write_host::<B>(plane_gradient(&cd, &gd, dims), plane_shape, &device)
+}
+
 /// The host arm of the op on a CPU backend.
 macro_rules! host_arm {
     ($backend:ty) => {
@@ -114,6 +133,13 @@ macro_rules! host_arm {
                 grad: FloatTensor<Self>,
             ) -> (FloatTensor<Self>, FloatTensor<Self>) {
                 host_backward::<Self>(planes, coords, grad)
+            }
+            fn trigrid_sample_backward_planes(
+                planes: FloatTensor<Self>,
+                coords: FloatTensor<Self>,
+                grad: FloatTensor<Self>,
+            ) -> FloatTensor<Self> {
+                host_backward_planes::<Self>(coords, grad, planes.shape().to_vec())
             }
         }
     };
@@ -139,12 +165,20 @@ impl<B: TrigridOps, C: CheckpointStrategy> TrigridOps for Autodiff<B, C> {
                 let [node_planes, node_coords] = ops.parents;
                 let grad = grads.consume::<B>(&ops.node);
                 let (planes, coords) = ops.state;
-                let (gp, gc) = B::trigrid_sample_backward(planes, coords, grad);
-                if let Some(node) = node_planes {
-                    grads.register::<B>(node.id, gp);
-                }
-                if let Some(node) = node_coords {
-                    grads.register::<B>(node.id, gc);
+                match (node_planes, node_coords) {
+                    // The renderer's case: rays are constants, so their gradient is not formed.
+                    (Some(node), None) => {
+                        grads.register::<B>(node.id, B::trigrid_sample_backward_planes(planes, coords, grad))
+                    }
+                    (node_planes, node_coords) => {
+                        let (gp, gc) = B::trigrid_sample_backward(planes, coords, grad);
+                        if let Some(node) = node_planes {
+                            grads.register::<B>(node.id, gp);
+                        }
+                        if let Some(node) = node_coords {
+                            grads.register::<B>(node.id, gc);
+                        }
+                    }
                 }
             }
         }
@@ -170,5 +204,16 @@ impl<B: TrigridOps, C: CheckpointStrategy> TrigridOps for Autodiff<B, C> {
         let (g, _) = grad.into_parts();
         let (gp, gc) = B::trigrid_sample_backward(p, c, g);
         (constant_output::<B, C>(gp_guard, gp), constant_output::<B, C>(gc_guard, gc))
+    }
+
+    fn trigrid_sample_backward_planes(
+        planes: FloatTensor<Self>,
+        coords: FloatTensor<Self>,
+        grad: FloatTensor<Self>,
+    ) -> FloatTensor<Self> {
+        let (p, gp_guard) = planes.into_parts();
+        let (c, _) = coords.into_parts();
+        let (g, _) = grad.into_parts();
+        constant_output::<B, C>(gp_guard, B::trigrid_sample_backward_planes(p, c, g))
     }
 }
