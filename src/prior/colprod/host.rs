@@ -40,17 +40,27 @@ pub fn forward(matrix: &[f32], columns: &[f32], d: ProductDims) -> Vec<f32> {
     out
 }
 
-/// Gradients for the product's gradient g [N, M, P]: (d matrix [M, K], d columns [N, K, P]).
+/// Gradients for the product's gradient g [N, M, P]: (d matrix [M, K], d columns [N, K, P]). The two are
+/// independent GEMMs and run side by side (`rayon::join`): below the size where one GEMM splits over the pool,
+/// that is the only parallelism a layer's backward has.
 pub fn backward(matrix: &[f32], columns: &[f32], g: &[f32], d: ProductDims) -> (Vec<f32>, Vec<f32>) {
-    let mut d_columns = vec![0.0f32; d.n * d.k * d.p];
-    let mut d_matrix_t = vec![0.0f32; d.k * d.m];
     if d.k * d.p * d.m == 0 {
-        return (vec![0.0; d.m * d.k], d_columns);
+        return (vec![0.0; d.m * d.k], vec![0.0f32; d.n * d.k * d.p]);
     }
-    for b in 0..d.n {
-        let (cols, gb) = (&columns[b * d.k * d.p..][..d.k * d.p], &g[b * d.m * d.p..][..d.m * d.p]);
-        let dst = &mut d_columns[b * d.k * d.p..][..d.k * d.p];
-        // d columns = matrixᵀ · g.
+    let (d_matrix_t, d_columns) = rayon::join(|| matrix_gradient_t(columns, g, d), || column_gradient(matrix, g, d));
+    let mut d_matrix = vec![0.0f32; d.m * d.k];
+    for (i, row) in d_matrix_t.chunks_exact(d.m).enumerate() {
+        for (j, v) in row.iter().enumerate() {
+            d_matrix[j * d.k + i] = *v;
+        }
+    }
+    (d_matrix, d_columns)
+}
+
+/// d columns = matrixᵀ · g for every batch entry.
+fn column_gradient(matrix: &[f32], g: &[f32], d: ProductDims) -> Vec<f32> {
+    let mut d_columns = vec![0.0f32; d.n * d.k * d.p];
+    for (dst, gb) in d_columns.chunks_exact_mut(d.k * d.p).zip(g.chunks_exact(d.m * d.p)) {
         product(
             d.k,
             d.p,
@@ -61,23 +71,16 @@ pub fn backward(matrix: &[f32], columns: &[f32], g: &[f32], d: ProductDims) -> (
             false,
             Threads::Auto,
         );
-        // (d matrix)ᵀ += columns · gᵀ.
-        product(
-            d.k,
-            d.m,
-            d.p,
-            Operand::row_major(cols, d.p),
-            Operand::transposed(gb, d.p),
-            &mut d_matrix_t,
-            b > 0,
-            Threads::Auto,
-        );
     }
-    let mut d_matrix = vec![0.0f32; d.m * d.k];
-    for (i, row) in d_matrix_t.chunks_exact(d.m).enumerate() {
-        for (j, v) in row.iter().enumerate() {
-            d_matrix[j * d.k + i] = *v;
-        }
+    d_columns
+}
+
+/// (d matrix)ᵀ = Σ_b columns_b · g_bᵀ, summed in batch order.
+fn matrix_gradient_t(columns: &[f32], g: &[f32], d: ProductDims) -> Vec<f32> {
+    let mut d_matrix_t = vec![0.0f32; d.k * d.m];
+    for (b, (cols, gb)) in columns.chunks_exact(d.k * d.p).zip(g.chunks_exact(d.m * d.p)).enumerate() {
+        let (lhs, rhs) = (Operand::row_major(cols, d.p), Operand::transposed(gb, d.p));
+        product(d.k, d.m, d.p, lhs, rhs, &mut d_matrix_t, b > 0, Threads::Auto);
     }
-    (d_matrix, d_columns)
+    d_matrix_t
 }
