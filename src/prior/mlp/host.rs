@@ -68,33 +68,62 @@ pub fn forward(x: &[f32], p: &Scaled, s: &MlpShape) -> Vec<f32> {
         let pre = pre_activation(xb, p, s, rows);
         let mut hidden = vec![0.0f32; pre.len()];
         forward_into(&mut hidden, &pre);
-        for row in yb.chunks_exact_mut(s.k) {
-            row.copy_from_slice(&p.b1);
-        }
-        product(rows, s.k, s.h, Operand::row_major(&hidden, s.h), Operand::transposed(&p.w1, s.h), yb, true, ONE);
+        output_layer(&hidden, p, s, yb);
     });
     y
 }
 
+/// [`forward`] that also returns what the backward needs: (y [M, K], pre-activation [M, H], hidden [M, H]).
+pub fn forward_kept(x: &[f32], p: &Scaled, s: &MlpShape) -> [Vec<f32>; 3] {
+    let (mut y, mut pre, mut hidden) = (vec![0.0f32; s.m * s.k], vec![0.0f32; s.m * s.h], vec![0.0f32; s.m * s.h]);
+    y.par_chunks_mut(ROWS * s.k)
+        .zip(pre.par_chunks_mut(ROWS * s.h))
+        .zip(hidden.par_chunks_mut(ROWS * s.h))
+        .zip(x.par_chunks(ROWS * s.c))
+        .for_each(|(((yb, pb), hb), xb)| {
+            let rows = xb.len() / s.c.max(1);
+            pb.copy_from_slice(&pre_activation(xb, p, s, rows));
+            forward_into(hb, pb);
+            output_layer(hb, p, s, yb);
+        });
+    [y, pre, hidden]
+}
+
+/// yb = hidden·W1ᵀ + b1 for one block.
+fn output_layer(hidden: &[f32], p: &Scaled, s: &MlpShape, yb: &mut [f32]) {
+    let rows = yb.len() / s.k.max(1);
+    for row in yb.chunks_exact_mut(s.k) {
+        row.copy_from_slice(&p.b1);
+    }
+    product(rows, s.k, s.h, Operand::row_major(hidden, s.h), Operand::transposed(&p.w1, s.h), yb, true, ONE);
+}
+
+/// What [`forward_kept`] kept of one call: the pre-activation and the hidden layer, [M, H] each.
+#[derive(Debug, Clone, Copy)]
+pub struct Kept<'a> {
+    /// x·W0ᵀ + b0.
+    pub pre: &'a [f32],
+    /// softplus of it.
+    pub hidden: &'a [f32],
+}
+
 /// Gradients of [`forward`] for the output gradient gy [M, K]: (dx, dW0, db0, dW1, db1), with respect to the
-/// stored (unscaled) parameters.
-pub fn backward(x: &[f32], p: &Scaled, gy: &[f32], s: &MlpShape) -> [Vec<f32>; 5] {
+/// stored (unscaled) parameters, from the forward's kept hidden layer.
+pub fn backward(x: &[f32], p: &Scaled, kept: Kept<'_>, gy: &[f32], s: &MlpShape) -> [Vec<f32>; 5] {
     let blocks: Vec<(usize, usize)> = (0..s.m).step_by(ROWS).map(|r0| (r0, (r0 + ROWS).min(s.m))).collect();
     let parts: Vec<(Vec<f32>, [Vec<f32>; 4])> = blocks
         .par_iter()
         .map(|&(r0, r1)| {
             let rows = r1 - r0;
             let (xb, gb) = (&x[r0 * s.c..r1 * s.c], &gy[r0 * s.k..r1 * s.k]);
-            let pre = pre_activation(xb, p, s, rows);
-            let mut hidden = vec![0.0f32; pre.len()];
-            forward_into(&mut hidden, &pre);
+            let (pre, hidden) = (&kept.pre[r0 * s.h..r1 * s.h], &kept.hidden[r0 * s.h..r1 * s.h]);
             let mut dw1 = vec![0.0f32; s.k * s.h];
             product(
                 s.k,
                 s.h,
                 rows,
                 Operand::transposed(gb, s.k),
-                Operand::row_major(&hidden, s.h),
+                Operand::row_major(hidden, s.h),
                 &mut dw1,
                 false,
                 ONE,
@@ -103,7 +132,7 @@ pub fn backward(x: &[f32], p: &Scaled, gy: &[f32], s: &MlpShape) -> [Vec<f32>; 5
             let mut dh = vec![0.0f32; rows * s.h];
             product(rows, s.h, s.k, Operand::row_major(gb, s.k), Operand::row_major(&p.w1, s.h), &mut dh, false, ONE);
             let mut dpre = vec![0.0f32; rows * s.h];
-            backward_into(&mut dpre, &pre, &dh);
+            backward_into(&mut dpre, pre, &dh);
             let mut dw0 = vec![0.0f32; s.h * s.c];
             product(s.h, s.c, rows, Operand::transposed(&dpre, s.h), Operand::row_major(xb, s.c), &mut dw0, false, ONE);
             let db0 = column_sums(&dpre, s.h);
