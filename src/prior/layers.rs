@@ -246,7 +246,7 @@ pub fn conv_up2(x: Tensor<4>, weight: Tensor<4>, filter: &Tensor<2>) -> Tensor<4
     if use_columns(&x.device(), columns_of(&x, k, k - 1, 2)) {
         // The transposed convolution is the cross-correlation of the zero-inserted input, padded by k − 1, with the
         // spatially flipped kernel.
-        let y = columns::dense(x, weight.flip([2, 3]), k - 1, 2);
+        let y = columns::dense_flipped(x, weight, k - 1, 2);
         return fir_filter(y, filter, (5 - k) / 2);
     }
     conv_up2_chunked(x, weight, filter, CONV_CHUNK_BYTES)

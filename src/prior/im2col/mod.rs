@@ -48,8 +48,18 @@ pub trait Im2colOps: burn::backend::Backend {
 /// Columns of x [N, C, H, W] for a k × k window over x with `stride − 1` zeros inserted between samples and `pad`
 /// zeros around: [N, C, k·k, OH·OW].
 pub fn im2col(x: Tensor<4>, k: usize, pad: usize, stride: usize) -> Tensor<4> {
+    windows(x, k, pad, stride, false)
+}
+
+/// [`im2col`] with the taps in reverse order: the columns of a true convolution (a spatially flipped kernel)
+/// without flipping the weights, which would copy them through a strided view.
+pub fn im2col_flipped(x: Tensor<4>, k: usize, pad: usize, stride: usize) -> Tensor<4> {
+    windows(x, k, pad, stride, true)
+}
+
+fn windows(x: Tensor<4>, k: usize, pad: usize, stride: usize, flipped: bool) -> Tensor<4> {
     let [n, c, h, w] = x.dims();
-    let g = Window { n, c, h, w, k, pad, stride };
+    let g = Window { n, c, h, w, k, pad, stride, flipped };
     Tensor::from_dispatch(Dispatch::im2col(x.into_dispatch(), g))
 }
 
