@@ -47,9 +47,7 @@ pub fn step(inputs: AdamInputs<'_>, h: AdamHyper) -> (Vec<f32>, Vec<f32>, Vec<f3
         "Adam: parameter, gradient and moments differ in length"
     );
     let (mut x, mut m, mut v) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
-    let run = |(i, ((x, m), v)): (usize, ((&mut [f32], &mut [f32]), &mut [f32]))| {
-        update_block(inputs, i * BLOCK, h, x, m, v);
-    };
+    let run = |(i, ((x, m), v)): (usize, OutBlocks<'_>)| update_block(inputs, i * BLOCK, h, x, m, v);
     if n >= 2 * BLOCK {
         x.par_chunks_mut(BLOCK).zip(m.par_chunks_mut(BLOCK)).zip(v.par_chunks_mut(BLOCK)).enumerate().for_each(run);
     } else {
@@ -57,6 +55,9 @@ pub fn step(inputs: AdamInputs<'_>, h: AdamHyper) -> (Vec<f32>, Vec<f32>, Vec<f3
     }
     (x, m, v)
 }
+
+/// One block of each output (parameter, first moment), second moment.
+type OutBlocks<'a> = ((&'a mut [f32], &'a mut [f32]), &'a mut [f32]);
 
 /// Updates the elements `start..start + x.len()` into the output blocks.
 fn update_block(inputs: AdamInputs<'_>, start: usize, h: AdamHyper, x: &mut [f32], m: &mut [f32], v: &mut [f32]) {

@@ -168,7 +168,7 @@ impl<B: TrigridOps, C: CheckpointStrategy> TrigridOps for Autodiff<B, C> {
                 match (node_planes, node_coords) {
                     // The renderer's case: rays are constants, so their gradient is not formed.
                     (Some(node), None) => {
-                        grads.register::<B>(node.id, B::trigrid_sample_backward_planes(planes, coords, grad))
+                        grads.register::<B>(node.id, B::trigrid_sample_backward_planes(planes, coords, grad));
                     }
                     (node_planes, node_coords) => {
                         let (gp, gc) = B::trigrid_sample_backward(planes, coords, grad);
