@@ -44,7 +44,7 @@ pub trait AdamStepOps: burn::backend::Backend {
     ) -> AdamUpdate<Self>;
 }
 
-/// One update of the flat parameter `x` with gradient `g` and moments `m`, `v` (all [n], no autodiff):
+/// One update of the flat parameter `x` with gradient `g` and moments `m`, `v` (all of one length, no autodiff):
 /// (x′, m′, v′).
 pub fn adam_step(x: Tensor<1>, g: Tensor<1>, m: Tensor<1>, v: Tensor<1>, h: AdamHyper) -> [Tensor<1>; 3] {
     let out = Dispatch::adam_step(x.into_dispatch(), g.into_dispatch(), m.into_dispatch(), v.into_dispatch(), h);
