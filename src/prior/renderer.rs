@@ -229,12 +229,10 @@ pub fn render_chunked(
         let (sig_c, feat_c) = run_model(&planes, decoder, &sub_rays(k0, k1), &t, sc, s, &device);
         // The coarse weights only place the importance samples (no gradient): marched on the host.
         let sigma = sig_c.clone().into_data().convert::<f32>().try_into_vec::<f32>().expect("f32 densities");
+        let w = ray_weights(&sigma, &t, sc);
         for b in 0..n {
-            for k in 0..rc {
-                let ray = b * rc + k;
-                let w = ray_weights(&sigma[ray * sc..(ray + 1) * sc], &t[ray * sc..(ray + 1) * sc]);
-                w_host[(b * r + k0 + k) * (sc - 1)..(b * r + k0 + k + 1) * (sc - 1)].copy_from_slice(&w);
-            }
+            w_host[(b * r + k0) * (sc - 1)..(b * r + k1) * (sc - 1)]
+                .copy_from_slice(&w[b * rc * (sc - 1)..(b + 1) * rc * (sc - 1)]);
         }
         coarse_out.push((sig_c, feat_c));
     }

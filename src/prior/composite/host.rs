@@ -113,13 +113,20 @@ impl Intervals {
     }
 }
 
-/// The compositing weights of one ray's raw densities at sorted depths `t` (S − 1 intervals).
-pub fn ray_weights(sigma: &[f32], t: &[f32]) -> Vec<f32> {
-    let mut iv = Intervals::new(sigma.len().saturating_sub(1));
-    if sigma.len() > 1 {
-        march(sigma, t, &mut iv);
+/// The compositing weights [rays, S − 1] of rays with `s` raw densities each at sorted depths `t` (both
+/// [rays, S], row-major).
+pub fn ray_weights(sigma: &[f32], t: &[f32], s: usize) -> Vec<f32> {
+    let intervals = s.saturating_sub(1);
+    let mut out = vec![0.0f32; sigma.len() / s.max(1) * intervals];
+    if intervals == 0 {
+        return out;
     }
-    iv.weight
+    let mut iv = Intervals::new(intervals);
+    for ((sg, tt), dst) in sigma.chunks_exact(s).zip(t.chunks_exact(s)).zip(out.chunks_exact_mut(intervals)) {
+        march(sg, tt, &mut iv);
+        dst.copy_from_slice(&iv.weight);
+    }
+    out
 }
 
 /// Σ w, Σ w·t_mid and the unclamped expected depth of one ray (the last `None` for an empty ray).

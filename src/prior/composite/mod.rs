@@ -27,7 +27,7 @@ use burn::prelude::*;
 
 pub use host::RayPlan;
 
-use super::host_op::{constant_output, read_host, write_host};
+use super::host_op::{constant_output, read_host, write_host, HostData};
 use super::im2col::host_ops_apply;
 
 /// The op's per-sample inputs: colours [N, R·S, C] and raw densities [N, R·S, 1], coarse and fine.
@@ -48,13 +48,7 @@ pub struct SampleTensors<B: burn::backend::Backend> {
 #[backend_extension(Cube, Flex, NdArray, Autodiff)]
 pub trait CompositeOps: burn::backend::Backend {
     /// Samples → [rays, C + 2] rows of (colour, depth, opacity).
-    fn composite_rays(
-        colors_coarse: FloatTensor<Self>,
-        colors_fine: FloatTensor<Self>,
-        sigma_coarse: FloatTensor<Self>,
-        sigma_fine: FloatTensor<Self>,
-        plan: Arc<RayPlan>,
-    ) -> FloatTensor<Self>;
+    fn composite_rays(#[extension_type] samples: SampleTensors<Self>, plan: Arc<RayPlan>) -> FloatTensor<Self>;
     /// The samples' gradients for the output gradient [rays, C + 2].
     fn composite_rays_backward(
         #[extension_type] samples: SampleTensors<Self>,
@@ -86,19 +80,31 @@ pub fn composite_fused(
     n: usize,
 ) -> (Tensor<3>, Tensor<3>, Tensor<3>) {
     let (c, r) = (plan.channels, plan.rays / n.max(1));
-    let [cc, cf] = colors.map(Tensor::into_dispatch);
-    let [sc, sf] = sigma.map(Tensor::into_dispatch);
-    let out =
-        Tensor::<2>::from_dispatch(Dispatch::composite_rays(cc, cf, sc, sf, Arc::new(plan))).reshape([n, r, c + 2]);
+    let [colors_coarse, colors_fine] = colors.map(Tensor::into_dispatch);
+    let [sigma_coarse, sigma_fine] = sigma.map(Tensor::into_dispatch);
+    let samples = SampleTensors { colors_coarse, colors_fine, sigma_coarse, sigma_fine };
+    let out = Tensor::<2>::from_dispatch(Dispatch::composite_rays(samples, Arc::new(plan))).reshape([n, r, c + 2]);
     (out.clone().narrow(2, 0, c), out.clone().narrow(2, c, 1), out.narrow(2, c + 1, 1))
+}
+
+/// The four sample tensors' values on the host.
+struct HostSamples([HostData; 4]);
+
+impl HostSamples {
+    fn read<B: burn::backend::Backend>(t: SampleTensors<B>) -> Self {
+        Self([t.colors_coarse, t.colors_fine, t.sigma_coarse, t.sigma_fine].map(|x| read_host::<B>(x).1))
+    }
+
+    fn view(&self) -> host::Samples<'_> {
+        let [cc, cf, sc, sf] = &self.0;
+        host::Samples { colors_coarse: cc, colors_fine: cf, sigma_coarse: sc, sigma_fine: sf }
+    }
 }
 
 fn host_forward<B: burn::backend::Backend>(t: SampleTensors<B>, plan: &RayPlan) -> FloatTensor<B> {
     let device = t.colors_coarse.device();
-    let (cc, cf) = (read_host::<B>(t.colors_coarse).1, read_host::<B>(t.colors_fine).1);
-    let (sc, sf) = (read_host::<B>(t.sigma_coarse).1, read_host::<B>(t.sigma_fine).1);
-    let samples = host::Samples { colors_coarse: &cc, colors_fine: &cf, sigma_coarse: &sc, sigma_fine: &sf };
-    write_host::<B>(host::forward(samples, plan), vec![plan.rays, plan.outputs()], &device)
+    let samples = HostSamples::read::<B>(t);
+    write_host::<B>(host::forward(samples.view(), plan), vec![plan.rays, plan.outputs()], &device)
 }
 
 fn host_backward<B: burn::backend::Backend>(
@@ -108,11 +114,9 @@ fn host_backward<B: burn::backend::Backend>(
 ) -> SampleTensors<B> {
     let device = t.colors_coarse.device();
     let shapes = [&t.colors_coarse, &t.colors_fine, &t.sigma_coarse, &t.sigma_fine].map(|x| x.shape().to_vec());
-    let (cc, cf) = (read_host::<B>(t.colors_coarse).1, read_host::<B>(t.colors_fine).1);
-    let (sc, sf) = (read_host::<B>(t.sigma_coarse).1, read_host::<B>(t.sigma_fine).1);
+    let samples = HostSamples::read::<B>(t);
     let (_, g) = read_host::<B>(grad);
-    let samples = host::Samples { colors_coarse: &cc, colors_fine: &cf, sigma_coarse: &sc, sigma_fine: &sf };
-    let d = host::backward(samples, plan, &g);
+    let d = host::backward(samples.view(), plan, &g);
     let [s0, s1, s2, s3] = shapes;
     SampleTensors {
         colors_coarse: write_host::<B>(d.colors_coarse, s0, &device),
@@ -125,14 +129,8 @@ fn host_backward<B: burn::backend::Backend>(
 macro_rules! host_arm {
     ($backend:ty) => {
         impl CompositeOps for $backend {
-            fn composite_rays(
-                colors_coarse: FloatTensor<Self>,
-                colors_fine: FloatTensor<Self>,
-                sigma_coarse: FloatTensor<Self>,
-                sigma_fine: FloatTensor<Self>,
-                plan: Arc<RayPlan>,
-            ) -> FloatTensor<Self> {
-                host_forward::<Self>(SampleTensors { colors_coarse, colors_fine, sigma_coarse, sigma_fine }, &plan)
+            fn composite_rays(samples: SampleTensors<Self>, plan: Arc<RayPlan>) -> FloatTensor<Self> {
+                host_forward::<Self>(samples, &plan)
             }
             fn composite_rays_backward(
                 samples: SampleTensors<Self>,
@@ -150,13 +148,7 @@ host_arm!(burn::backend::NdArray);
 host_arm!(burn::backend::wgpu::CubeBackend);
 
 impl<B: CompositeOps, C: CheckpointStrategy> CompositeOps for Autodiff<B, C> {
-    fn composite_rays(
-        colors_coarse: FloatTensor<Self>,
-        colors_fine: FloatTensor<Self>,
-        sigma_coarse: FloatTensor<Self>,
-        sigma_fine: FloatTensor<Self>,
-        plan: Arc<RayPlan>,
-    ) -> FloatTensor<Self> {
+    fn composite_rays(samples: SampleTensors<Self>, plan: Arc<RayPlan>) -> FloatTensor<Self> {
         #[derive(Debug)]
         struct CompositeBackward;
         impl<B: CompositeOps> Backward<B, 4> for CompositeBackward {
@@ -173,22 +165,13 @@ impl<B: CompositeOps, C: CheckpointStrategy> CompositeOps for Autodiff<B, C> {
                 }
             }
         }
-        let (cc, gcc) = colors_coarse.into_parts();
-        let (cf, gcf) = colors_fine.into_parts();
-        let (sc, gsc) = sigma_coarse.into_parts();
-        let (sf, gsf) = sigma_fine.into_parts();
-        match CompositeBackward.prepare::<C>([gcc, gcf, gsc, gsf]).compute_bound().stateful() {
+        let (inner, guards) = split_samples::<B, C>(samples);
+        match CompositeBackward.prepare::<C>(guards).compute_bound().stateful() {
             OpsKind::Tracked(prep) => {
-                let saved = SampleTensors {
-                    colors_coarse: cc.clone(),
-                    colors_fine: cf.clone(),
-                    sigma_coarse: sc.clone(),
-                    sigma_fine: sf.clone(),
-                };
-                let out = B::composite_rays(cc, cf, sc, sf, plan.clone());
-                prep.finish((saved, plan), out)
+                let out = B::composite_rays(inner.clone(), plan.clone());
+                prep.finish((inner, plan), out)
             }
-            OpsKind::UnTracked(prep) => prep.finish(B::composite_rays(cc, cf, sc, sf, plan)),
+            OpsKind::UnTracked(prep) => prep.finish(B::composite_rays(inner, plan)),
         }
     }
 
@@ -198,12 +181,8 @@ impl<B: CompositeOps, C: CheckpointStrategy> CompositeOps for Autodiff<B, C> {
         plan: Arc<RayPlan>,
     ) -> SampleTensors<Self> {
         // Second-order gradients are not needed by any caller: the results are constants of the graph.
-        let (cc, gcc) = samples.colors_coarse.into_parts();
-        let (cf, gcf) = samples.colors_fine.into_parts();
-        let (sc, gsc) = samples.sigma_coarse.into_parts();
-        let (sf, gsf) = samples.sigma_fine.into_parts();
+        let (inner, [gcc, gcf, gsc, gsf]) = split_samples::<B, C>(samples);
         let (g, _) = grad.into_parts();
-        let inner = SampleTensors { colors_coarse: cc, colors_fine: cf, sigma_coarse: sc, sigma_fine: sf };
         let d = B::composite_rays_backward(inner, g, plan);
         SampleTensors {
             colors_coarse: constant_output::<B, C>(gcc, d.colors_coarse),
@@ -212,4 +191,15 @@ impl<B: CompositeOps, C: CheckpointStrategy> CompositeOps for Autodiff<B, C> {
             sigma_fine: constant_output::<B, C>(gsf, d.sigma_fine),
         }
     }
+}
+
+/// The inner primitives and the graph guards of the four sample tensors.
+fn split_samples<B: burn::backend::Backend, C: CheckpointStrategy>(
+    t: SampleTensors<Autodiff<B, C>>,
+) -> (SampleTensors<B>, [burn::backend::autodiff::ops::NodeGuard; 4]) {
+    let (cc, gcc) = t.colors_coarse.into_parts();
+    let (cf, gcf) = t.colors_fine.into_parts();
+    let (sc, gsc) = t.sigma_coarse.into_parts();
+    let (sf, gsf) = t.sigma_fine.into_parts();
+    (SampleTensors { colors_coarse: cc, colors_fine: cf, sigma_coarse: sc, sigma_fine: sf }, [gcc, gcf, gsc, gsf])
 }
