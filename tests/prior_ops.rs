@@ -3,7 +3,9 @@
 //! through the column product (burn's own convolutions, every gradient; the product's wgpu arm), the FIR
 //! resampling (burn's grouped convolutions, wgpu), the decoder MLP and the modulated convolution's epilogue (the
 //! composed burn ops, every gradient), the renderer's compositing (the composed merge and march, every gradient,
-//! an empty ray and a white background), and the fused Adam update (the f64 formulas over three steps).
+//! an empty ray and a white background), the fused Adam update (the f64 formulas over three steps), the
+//! demodulation coefficients (the composed burn ops, both gradients), and the transposed convolution's overlap-add
+//! (a hand-built scatter and gather; the layers' up-sampling convolution on it against burn's transposed one).
 
 use avatarback::prior::im2col::{
     conv::{dense, dense_flipped},
@@ -465,5 +467,90 @@ fn composite_op_matches_the_composed_merge_and_march_with_gradients() {
         };
         let shapes = [vec![rays * sc, c], vec![rays * sf, c], vec![rays * sc, 1], vec![rays * sf, 1]];
         fused_matches_composed(&format!("composite, white_back {white_back}"), &shapes, fused, reference, 2e-5);
+    }
+}
+
+/// The demodulation op (what the CPU layers run) against the composed burn ops, forward and both gradients, with
+/// batch 2, 3 × 3 and 1 × 1 kernels.
+#[test]
+fn demodulation_op_matches_the_composed_ops() {
+    use avatarback::prior::demod::demodulation;
+    use avatarback::prior::layers::composed_demodulation;
+    for (n, cin, cout, k) in [(2usize, 5usize, 4usize, 3usize), (1, 7, 3, 1)] {
+        let shapes = [vec![n, cin], vec![cout, cin * k * k]];
+        let fused = |t: &[Tensor<2>]| demodulation(t[0].clone(), t[1].clone().reshape([cout, cin, k, k]));
+        let composed = |t: &[Tensor<2>]| composed_demodulation(&t[1].clone().reshape([cout, cin, k, k]), &t[0]);
+        fused_matches_composed(&format!("demodulation {n}×{cin}→{cout}, k {k}"), &shapes, fused, composed, 1e-5);
+    }
+}
+
+/// The overlap-add against a hand-built scatter in f64, and its backward against the hand-built gather (the
+/// adjoint): tap (ty, tx) of sample (iy, ix) lands at (iy·s + ty, ix·s + tx).
+#[test]
+fn overlap_add_is_the_strided_scatter_of_the_taps_and_its_backward_the_gather() {
+    use avatarback::prior::overlap_add::overlap_add;
+    let device = Device::flex().autodiff();
+    for (n, c, h, w, k, s) in [(2usize, 3usize, 4usize, 5usize, 3usize, 2usize), (1, 2, 1, 3, 4, 2), (1, 1, 3, 2, 2, 3)]
+    {
+        let taps = seeded([n, c, k * k, h * w], (h * 10 + k) as u32, &device).require_grad();
+        let (oh, ow) = ((h - 1) * s + k, (w - 1) * s + k);
+        let t = host(taps.clone().inner());
+        let mut want = vec![0.0f64; n * c * oh * ow];
+        for p in 0..n * c {
+            for ty in 0..k {
+                for tx in 0..k {
+                    for iy in 0..h {
+                        for ix in 0..w {
+                            want[(p * oh + iy * s + ty) * ow + ix * s + tx] +=
+                                t[((p * k * k + ty * k + tx) * h + iy) * w + ix] as f64;
+                        }
+                    }
+                }
+            }
+        }
+        let out = overlap_add(taps.clone(), [h, w], k, s);
+        assert_eq!(out.dims(), [n, c, oh, ow]);
+        let want: Vec<f32> = want.iter().map(|v| *v as f32).collect();
+        assert_close("overlap-add forward", &host(out.clone().inner()), &want, 1e-6);
+        let r = seeded([n, c, oh, ow], 7, &device);
+        let rv = host(r.clone());
+        let grads = (out * r).sum().backward();
+        let mut gather = vec![0.0f32; n * c * k * k * h * w];
+        for p in 0..n * c {
+            for ty in 0..k {
+                for tx in 0..k {
+                    for iy in 0..h {
+                        for ix in 0..w {
+                            gather[((p * k * k + ty * k + tx) * h + iy) * w + ix] =
+                                rv[(p * oh + iy * s + ty) * ow + ix * s + tx];
+                        }
+                    }
+                }
+            }
+        }
+        assert_eq!(host(taps.grad(&grads).unwrap()), gather, "overlap-add backward, k {k} stride {s}");
+    }
+}
+
+/// The CPU layers' ×2 up-sampling convolution (one matrix product of the weights with the input, then the
+/// overlap-add and the FIR) against burn's transposed convolution and the same FIR, forward and the input's and
+/// weight's gradients, with batch 2 and several channels.
+#[test]
+fn up_sampling_convolution_by_taps_matches_burns_transposed_convolution_with_gradients() {
+    use avatarback::prior::layers::{conv_up2, conv_up2_chunked};
+    let device = Device::flex().autodiff();
+    let f = Tensor::<2>::from_floats([[1.0, 3.0, 3.0, 1.0]], &device);
+    let filter = f.clone().transpose().matmul(f).div_scalar(64.0);
+    for (cin, cout, h, w) in [(5usize, 4usize, 6usize, 7usize), (3, 2, 1, 4)] {
+        let x = seeded([2, cin, h, w], 31 + h as u32, &device).require_grad();
+        let wt = seeded([cout, cin, 3, 3], 41 + h as u32, &device).require_grad();
+        let ours = conv_up2(x.clone(), wt.clone(), &filter);
+        let theirs = conv_up2_chunked(x.clone(), wt.clone(), &filter, usize::MAX);
+        assert_eq!(ours.dims(), [2, cout, 2 * h, 2 * w]);
+        assert_close("up-sampling forward", &host(ours.clone().inner()), &host(theirs.clone().inner()), 1e-6);
+        let r = seeded([2, cout, 2 * h, 2 * w], 5, &device);
+        let (go, gt) = ((ours * r.clone()).sum().backward(), (theirs * r).sum().backward());
+        assert_close("up-sampling d x", &host(x.grad(&go).unwrap()), &host(x.grad(&gt).unwrap()), 1e-6);
+        assert_close("up-sampling d weight", &host(wt.grad(&go).unwrap()), &host(wt.grad(&gt).unwrap()), 1e-6);
     }
 }

@@ -10,10 +10,13 @@
 //! convolution with the filter. On the CPU backends both FIR passes are the [`super::fir`] op instead of grouped
 //! convolutions (same values, a fast backward).
 
+use super::colprod::column_product;
+use super::demod::demodulation;
 use super::epilogue::modconv_epilogue;
 use super::fir::upfirdn;
 use super::im2col::conv::{self as columns, columns_of};
 use super::im2col::{host_ops_apply, use_columns};
+use super::overlap_add::overlap_add;
 use burn::module::Param;
 use burn::prelude::*;
 use burn::tensor::activation::leaky_relu;
@@ -214,7 +217,16 @@ impl ToRgb {
 }
 
 /// d\[n,o\] = 1/√(Σ_{i,k} (W\[o,i,k\]·s\[n,i\])² + 1e-8), computed as (s²)·(Σ_k W²)ᵀ.
+/// On the CPU backends this is the fused [`super::demod`] op; elsewhere the composed ops below.
 pub fn demodulation_coefficients(weight: &Tensor<4>, styles: &Tensor<2>) -> Tensor<2> {
+    if host_ops_apply(&styles.device()) {
+        return demodulation(styles.clone(), weight.clone());
+    }
+    composed_demodulation(weight, styles)
+}
+
+/// [`demodulation_coefficients`] as burn tensor ops (the wgpu path, and the fused op's test reference).
+pub fn composed_demodulation(weight: &Tensor<4>, styles: &Tensor<2>) -> Tensor<2> {
     let [o, i, _, _] = weight.dims();
     let wsq = weight.clone().square().sum_dims(&[2, 3]).reshape([o, i]);
     styles.clone().square().matmul(wsq.transpose()).add_scalar(1e-8).sqrt().recip()
@@ -242,14 +254,23 @@ pub fn conv_same(x: Tensor<4>, weight: Tensor<4>) -> Tensor<4> {
 /// Output channels are therefore convolved in groups whose transposed output stays under [`CONV_CHUNK_BYTES`]; each
 /// output channel depends only on its own filters, so the groups concatenate to the same result.
 pub fn conv_up2(x: Tensor<4>, weight: Tensor<4>, filter: &Tensor<2>) -> Tensor<4> {
-    let k = weight.dims()[2];
-    if use_columns(&x.device(), columns_of(&x, k, k - 1, 2)) {
-        // The transposed convolution is the cross-correlation of the zero-inserted input, padded by k − 1, with the
-        // spatially flipped kernel.
-        let y = columns::dense_flipped(x, weight, k - 1, 2);
-        return fir_filter(y, filter, (5 - k) / 2);
+    let [n, _, h, w] = x.dims();
+    let [cout, _, k, _] = weight.dims();
+    if use_columns(&x.device(), n * cout * k * k * h * w) {
+        return fir_filter(transposed_by_taps(x, weight), filter, (5 - k) / 2);
     }
     conv_up2_chunked(x, weight, filter, CONV_CHUNK_BYTES)
+}
+
+/// The ×2 transposed convolution as one matrix product and an overlap-add: the weights as a matrix
+/// [(C_out, ty, tx), C_in] times the input's pixels [C_in, H·W] give every tap's contribution, which
+/// [`overlap_add`] adds at (2·iy + ty, 2·ix + tx) → [N, C_out, 2H + k − 2, 2W + k − 2].
+fn transposed_by_taps(x: Tensor<4>, weight: Tensor<4>) -> Tensor<4> {
+    let [n, cin, h, w] = x.dims();
+    let [cout, _, k, _] = weight.dims();
+    let matrix = weight.permute([0, 2, 3, 1]).reshape([cout * k * k, cin]);
+    let taps = column_product(matrix, x.reshape([n, cin, h * w])).reshape([n, cout, k * k, h * w]);
+    overlap_add(taps, [h, w], k, 2)
 }
 
 /// [`conv_up2`] with transposed outputs of at most `chunk_bytes` per piece (`usize::MAX`: one piece).
