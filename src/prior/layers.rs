@@ -8,7 +8,8 @@
 //! Up-sampling by 2 is a stride-2 transposed convolution followed by the 4×4 FIR filter with gain 4, the same
 //! decomposition StyleGAN2's `conv2d_resample` uses; the image path's `upsample2d` is one grouped transposed
 //! convolution with the filter. On the CPU backends both FIR passes are the [`super::fir`] op instead of grouped
-//! convolutions (same values, a fast backward).
+//! convolutions (same values, a fast backward), the transposed convolution is a matrix product of the weights with
+//! the input followed by [`super::overlap_add`], and the demodulation coefficients are the [`super::demod`] op.
 
 use super::colprod::column_product;
 use super::demod::demodulation;

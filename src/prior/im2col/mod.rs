@@ -9,7 +9,9 @@
 //!
 //! The op reads the input after inserting `stride − 1` zeros between samples and padding by `pad`, so one op
 //! serves the plain convolution (stride 1), the ×2 transposed convolution (stride 2, flipped kernel) and the FIR
-//! up-sampling. The layers use it on the CPU backends for columns of at most [`MAX_COLUMNS`] values and keep burn's
+//! up-sampling. The layers use it for their dense convolutions on the CPU backends (the ×2 transposed convolution
+//! goes through [`super::overlap_add`] instead, a quarter of the work) for columns of at most [`MAX_COLUMNS`]
+//! values and keep burn's
 //! own convolutions on wgpu and for larger tensors; the wgpu arm of the op is the host path (read back, compute,
 //! upload), kept only so the op is defined on every backend.
 
