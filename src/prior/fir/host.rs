@@ -77,27 +77,6 @@ fn expand_plane(x: &[f32], g: &Fir) -> Vec<f32> {
     out
 }
 
-/// The plane `src` [oh, ow] padded by `margin` zeros on every side, [gh, gw], stored as `up` column phases of
-/// `pw` values a row: phase φ of padded row r at `phases[(φ·gh + r)·pw ..]` holds padded columns φ + up·m.
-fn split_padded_phases(
-    src: &[f32],
-    [oh, ow]: [usize; 2],
-    margin: usize,
-    up: usize,
-    [gh, pw]: [usize; 2],
-    phases: &mut [f32],
-) {
-    phases.fill(0.0);
-    for (i, row) in src.chunks_exact(ow).enumerate() {
-        let r = i + margin;
-        for (j, &v) in row.iter().enumerate() {
-            let c = j + margin;
-            phases[((c % up) * gh + r) * pw + c / up] = v;
-        }
-    }
-    debug_assert!(oh + 2 * margin <= gh);
-}
-
 /// x [N, C, H, W] → y [N, C, OH, OW].
 pub fn forward(x: &[f32], g: Fir) -> Vec<f32> {
     let (oh, ow, t) = (g.out_h(), g.out_w(), g.taps);
@@ -131,28 +110,32 @@ pub fn backward(gy: &[f32], g: Fir) -> Vec<f32> {
     if oh * ow == 0 || g.h * g.w == 0 {
         return dx;
     }
-    // gy padded by t − 1 on every side, so that every needed position of the padded input reads a full window;
-    // each padded row is kept as its `up` column phases, phase φ of row r at phases[(φ·gh + r)·pw ..][..pw]
-    // holding columns φ, φ + up, φ + 2·up, …, so that the sample columns of dx read contiguous runs.
+    // gy padded by t − 1 on every side, so that every needed position of the padded input reads a full window.
     let (gh, gw) = (oh + 2 * (t - 1), ow + 2 * (t - 1));
-    let pw = gw.div_ceil(g.up);
-    let scratch = || vec![0.0f32; g.up * gh * pw];
-    dx.par_chunks_mut(g.h * g.w).zip(gy.par_chunks(oh * ow)).for_each_init(scratch, |phases, (dst, src)| {
-        split_padded_phases(src, [oh, ow], t - 1, g.up, [gh, pw], phases);
+    // Columns of the padded input that hold real samples span [pad0, pad0 + (W − 1)·up]; the row buffer covers them.
+    let span = (g.w - 1) * g.up + 1;
+    dx.par_chunks_mut(g.h * g.w).zip(gy.par_chunks(oh * ow)).for_each(|(dst, src)| {
+        let mut gp = vec![0.0f32; gh * gw];
+        for (i, row) in src.chunks_exact(ow).enumerate() {
+            gp[(i + t - 1) * gw + t - 1..][..ow].copy_from_slice(row);
+        }
+        let mut line = vec![0.0f32; span];
         for (p, out_row) in dst.chunks_exact_mut(g.w).enumerate() {
-            // Padded-input row v = p·up + pad0 reads gy rows v − a, i.e. padded rows v − a + t − 1.
+            // Padded-input row v = p·up + pad0 reads gy rows v − a, i.e. gp rows v − a + t − 1.
             let v = p * g.up + g.pad[0];
+            line.fill(0.0);
             // Every index below is in range: v ≤ (H − 1)·up + pad0, so v + t − 1 < gh, and pad0 + t − 1 < gw.
             for a in 0..t {
-                let r = v + t - 1 - a;
+                let src_row = &gp[(v + t - 1 - a) * gw..][..gw];
                 for b in 0..t {
-                    // Sample column q (padded column pad0 + q·up) reads padded column c0 + q·up,
-                    // c0 = pad0 + t − 1 − b: phase c0 mod up, from position c0 div up on.
+                    // Column u = pad0 + k (k over the span) reads gp column u − b + t − 1.
                     let c0 = g.pad[0] + t - 1 - b;
-                    let phase = &phases[((c0 % g.up) * gh + r) * pw..][..pw][c0 / g.up..];
-                    let avail = phase.len().min(g.w);
-                    axpy(&mut out_row[..avail], g.tap(a, b), &phase[..avail]);
+                    let avail = (gw - c0).min(span);
+                    axpy(&mut line[..avail], g.tap(a, b), &src_row[c0..c0 + avail]);
                 }
+            }
+            for (q, o) in out_row.iter_mut().enumerate() {
+                *o = line[q * g.up];
             }
         }
     });
