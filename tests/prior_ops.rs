@@ -7,10 +7,7 @@
 //! demodulation coefficients (the composed burn ops, both gradients), and the transposed convolution's overlap-add
 //! (a hand-built scatter and gather; the layers' up-sampling convolution on it against burn's transposed one).
 
-use avatarback::prior::im2col::{
-    conv::{dense, dense_flipped},
-    im2col, im2col_flipped,
-};
+use avatarback::prior::im2col::{conv::dense, im2col};
 use avatarback::prior::softplus::softplus;
 use burn::prelude::*;
 use burn::tensor::module::{conv2d, conv_transpose2d};
@@ -150,17 +147,6 @@ fn im2col_columns_are_the_zero_inserted_padded_windows() {
         let got = im2col(x.clone(), k, pad, stride);
         assert_eq!(got.dims(), [n, c, k * k, oh * ow], "k {k} pad {pad} stride {stride}");
         assert_eq!(host(got), want, "k {k} pad {pad} stride {stride}");
-        // Reversed taps: the same rows, tap t at k² − 1 − t.
-        let flipped = host(im2col_flipped(x.clone(), k, pad, stride));
-        let block = oh * ow;
-        for (i, v) in flipped.iter().enumerate() {
-            let (nc, t, o) = (i / (k * k * block), i / block % (k * k), i % block);
-            assert_eq!(
-                *v,
-                want[(nc * k * k + (k * k - 1 - t)) * block + o],
-                "flipped, k {k} pad {pad} stride {stride}"
-            );
-        }
         if let Some(gpu) = avatarback::device::wgpu_for_tests() {
             let xg = Tensor::<4>::from_data(TensorData::new(xs.clone(), [n, c, h, w]), &gpu);
             assert_eq!(host(im2col(xg, k, pad, stride)), want, "wgpu, k {k} pad {pad} stride {stride}");
@@ -190,7 +176,7 @@ fn im2col_convolutions_match_burns_convolutions_with_gradients() {
         // ×2 transposed convolution = the zero-inserted input, padded by k − 1, with the flipped kernel.
         let (oh, ow) = (2 * h + k - 2, 2 * w + k - 2);
         let r = rand([2, cout, oh, ow]);
-        let ours = dense_flipped(x.clone(), wt.clone(), k - 1, 2);
+        let ours = dense(x.clone(), wt.clone().flip([2, 3]), k - 1, 2);
         let theirs = conv_transpose2d(
             x.clone(),
             wt.clone().swap_dims(0, 1),

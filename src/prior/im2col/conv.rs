@@ -4,30 +4,18 @@
 
 use burn::prelude::*;
 
-use super::{im2col, im2col_flipped};
+use super::im2col;
 use crate::prior::colprod::column_product;
 
 /// Dense cross-correlation: x [N, C_in, H, W], weight [C_out, C_in, k, k] over columns with `pad` and input
 /// spacing `stride` → [N, C_out, OH, OW].
 pub fn dense(x: Tensor<4>, weight: Tensor<4>, pad: usize, stride: usize) -> Tensor<4> {
-    product(x, weight, pad, stride, false)
-}
-
-/// Dense true convolution: [`dense`] with the spatially flipped `weight`, from columns with reversed taps (the
-/// weights are never flipped, which would copy them through a strided view forward and backward).
-pub fn dense_flipped(x: Tensor<4>, weight: Tensor<4>, pad: usize, stride: usize) -> Tensor<4> {
-    product(x, weight, pad, stride, true)
-}
-
-fn product(x: Tensor<4>, weight: Tensor<4>, pad: usize, stride: usize, flipped: bool) -> Tensor<4> {
     let [n, cin, h, w] = x.dims();
     let [cout, _, k, _] = weight.dims();
     let (oh, ow) = out_size(h, w, k, pad, stride);
     let matrix = weight.reshape([cout, cin * k * k]);
     let columns = if k == 1 && pad == 0 && stride == 1 {
         x.reshape([n, cin, h * w])
-    } else if flipped {
-        im2col_flipped(x, k, pad, stride).reshape([n, cin * k * k, oh * ow])
     } else {
         im2col(x, k, pad, stride).reshape([n, cin * k * k, oh * ow])
     };

@@ -21,9 +21,6 @@ pub struct Window {
     pub pad: usize,
     /// Input sample spacing: 1 for a plain convolution, 2 for the zero insertion of a ×2 transposed convolution.
     pub stride: usize,
-    /// Taps stored in reverse order (tap (ty, tx) at row (k − 1 − ty)·k + k − 1 − tx), so that the columns times
-    /// a weight matrix is the true convolution with it (the cross-correlation with the flipped kernel).
-    pub flipped: bool,
 }
 
 impl Window {
@@ -40,16 +37,6 @@ impl Window {
     /// Output width OW.
     pub fn out_w(&self) -> usize {
         (Self::dilated(self.w, self.stride) + 2 * self.pad + 1).saturating_sub(self.k)
-    }
-
-    /// The column row that holds tap (ty, tx).
-    #[inline(always)]
-    fn slot(&self, ty: usize, tx: usize) -> usize {
-        if self.flipped {
-            (self.k - 1 - ty) * self.k + (self.k - 1 - tx)
-        } else {
-            ty * self.k + tx
-        }
     }
 
     /// Elements of the column tensor.
@@ -86,7 +73,7 @@ impl Window {
     }
 }
 
-/// x [N, C, H, W] → columns [N, C, k·k, OH·OW] (taps in row-major order, or reversed when flipped).
+/// x [N, C, H, W] → columns [N, C, k·k, OH·OW].
 pub fn forward(x: &[f32], g: Window) -> Vec<f32> {
     let (oh, ow, kk) = (g.out_h(), g.out_w(), g.k * g.k);
     let plane = g.h * g.w;
@@ -98,8 +85,7 @@ pub fn forward(x: &[f32], g: Window) -> Vec<f32> {
         let src = &x[nc * plane..(nc + 1) * plane];
         for ty in 0..g.k {
             for tx in 0..g.k {
-                let slot = g.slot(ty, tx);
-                let rows = &mut dst[slot * oh * ow..(slot + 1) * oh * ow];
+                let rows = &mut dst[(ty * g.k + tx) * oh * ow..(ty * g.k + tx + 1) * oh * ow];
                 for oy in 0..oh {
                     let Some(iy) = g.source(oy, ty, g.h) else { continue };
                     let row = &mut rows[oy * ow..(oy + 1) * ow];
@@ -132,8 +118,7 @@ pub fn backward(grad: &[f32], g: Window) -> Vec<f32> {
         let src = &grad[nc * kk * oh * ow..(nc + 1) * kk * oh * ow];
         for ty in 0..g.k {
             for tx in 0..g.k {
-                let slot = g.slot(ty, tx);
-                let rows = &src[slot * oh * ow..(slot + 1) * oh * ow];
+                let rows = &src[(ty * g.k + tx) * oh * ow..(ty * g.k + tx + 1) * oh * ow];
                 for oy in 0..oh {
                     let Some(iy) = g.source(oy, ty, g.h) else { continue };
                     let row = &rows[oy * ow..(oy + 1) * ow];

@@ -7,11 +7,10 @@
 //! filters are slow there too. Written as columns [N, C, k·k, OH·OW] (this op) times a weight matrix, every
 //! gradient is a matrix product or the columns' adjoint, whose CPU arm ([`host`]) is a fixed-order gather.
 //!
-//! The op reads the input after inserting `stride − 1` zeros between samples and padding by `pad`, so one op
-//! serves the plain convolution (stride 1), the ×2 transposed convolution (stride 2, flipped kernel) and the FIR
-//! up-sampling. The layers use it for their dense convolutions on the CPU backends (the ×2 transposed convolution
-//! goes through [`super::overlap_add`] instead, a quarter of the work) for columns of at most [`MAX_COLUMNS`]
-//! values and keep burn's
+//! The op reads the input after inserting `stride − 1` zeros between samples and padding by `pad`, so it also
+//! expresses the ×2 transposed convolution (stride 2, flipped kernel). The layers use it for their stride-1 dense
+//! convolutions on the CPU backends (the ×2 transposed convolution goes through [`super::overlap_add`], a quarter
+//! of the work) for columns of at most [`MAX_COLUMNS`] values and keep burn's
 //! own convolutions on wgpu and for larger tensors; the wgpu arm of the op is the host path (read back, compute,
 //! upload), kept only so the op is defined on every backend.
 
@@ -50,18 +49,8 @@ pub trait Im2colOps: burn::backend::Backend {
 /// Columns of x [N, C, H, W] for a k × k window over x with `stride − 1` zeros inserted between samples and `pad`
 /// zeros around: [N, C, k·k, OH·OW].
 pub fn im2col(x: Tensor<4>, k: usize, pad: usize, stride: usize) -> Tensor<4> {
-    windows(x, k, pad, stride, false)
-}
-
-/// [`im2col`] with the taps in reverse order: the columns of a true convolution (a spatially flipped kernel)
-/// without flipping the weights, which would copy them through a strided view.
-pub fn im2col_flipped(x: Tensor<4>, k: usize, pad: usize, stride: usize) -> Tensor<4> {
-    windows(x, k, pad, stride, true)
-}
-
-fn windows(x: Tensor<4>, k: usize, pad: usize, stride: usize, flipped: bool) -> Tensor<4> {
     let [n, c, h, w] = x.dims();
-    let g = Window { n, c, h, w, k, pad, stride, flipped };
+    let g = Window { n, c, h, w, k, pad, stride };
     Tensor::from_dispatch(Dispatch::im2col(x.into_dispatch(), g))
 }
 

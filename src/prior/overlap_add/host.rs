@@ -4,7 +4,7 @@
 
 use rayon::prelude::*;
 
-/// Planes per rayon task: enough work per task that a small layer does not pay a task per plane.
+/// Values of the larger side per rayon task of [`for_each_plane`].
 const MIN_TASK_VALUES: usize = 1 << 14;
 
 /// The geometry of one call: products [N, C, k·k, H·W] (tap (ty, tx) of input sample (iy, ix)) added into the
@@ -51,28 +51,33 @@ impl Spread {
     fn image_plane(&self) -> usize {
         self.out_h() * self.out_w()
     }
-
-    /// Planes per task for planes of `values` each.
-    fn planes_per_task(values: usize) -> usize {
-        MIN_TASK_VALUES.div_ceil(values.max(1)).max(1)
-    }
 }
 
 /// Products [N, C, k·k, H·W] → image [N, C, OH, OW]: every product added at its tap's position.
 pub fn forward(taps: &[f32], g: Spread) -> Vec<f32> {
-    let (plane, block) = (g.image_plane(), g.taps_plane());
-    let mut out = vec![0.0f32; g.n * g.c * plane];
-    if plane == 0 || block == 0 {
-        return out;
+    let mut out = vec![0.0f32; g.n * g.c * g.image_plane()];
+    for_each_plane(&mut out, g.image_plane(), taps, g.taps_plane(), |image, src| add_plane(image, src, g));
+    out
+}
+
+/// Runs `f(dst plane, src plane)` over the matching planes of `dst` and `src`, several planes per rayon task
+/// (enough values per task that a small layer does not pay a task per plane).
+fn for_each_plane(
+    dst: &mut [f32],
+    dst_plane: usize,
+    src: &[f32],
+    src_plane: usize,
+    f: impl Fn(&mut [f32], &[f32]) + Sync,
+) {
+    if dst_plane == 0 || src_plane == 0 {
+        return;
     }
-    let per = Spread::planes_per_task(block);
-    out.par_chunks_mut(plane * per).enumerate().for_each(|(t, dst)| {
-        for (j, image) in dst.chunks_exact_mut(plane).enumerate() {
-            let src = &taps[(t * per + j) * block..(t * per + j + 1) * block];
-            add_plane(image, src, g);
+    let per = MIN_TASK_VALUES.div_ceil(dst_plane.max(src_plane)).max(1);
+    dst.par_chunks_mut(dst_plane * per).zip(src.par_chunks(src_plane * per)).for_each(|(d, s)| {
+        for (dp, sp) in d.chunks_exact_mut(dst_plane).zip(s.chunks_exact(src_plane)) {
+            f(dp, sp);
         }
     });
-    out
 }
 
 fn add_plane(image: &mut [f32], taps: &[f32], g: Spread) {
@@ -93,18 +98,8 @@ fn add_plane(image: &mut [f32], taps: &[f32], g: Spread) {
 /// The adjoint: image gradient [N, C, OH, OW] → product gradients [N, C, k·k, H·W], each the gradient at its
 /// tap's position.
 pub fn backward(grad: &[f32], g: Spread) -> Vec<f32> {
-    let (plane, block) = (g.image_plane(), g.taps_plane());
-    let mut out = vec![0.0f32; g.n * g.c * block];
-    if plane == 0 || block == 0 {
-        return out;
-    }
-    let per = Spread::planes_per_task(block);
-    out.par_chunks_mut(block * per).enumerate().for_each(|(t, dst)| {
-        for (j, taps) in dst.chunks_exact_mut(block).enumerate() {
-            let image = &grad[(t * per + j) * plane..(t * per + j + 1) * plane];
-            gather_plane(taps, image, g);
-        }
-    });
+    let mut out = vec![0.0f32; g.n * g.c * g.taps_plane()];
+    for_each_plane(&mut out, g.taps_plane(), grad, g.image_plane(), |taps, image| gather_plane(taps, image, g));
     out
 }
 
