@@ -72,8 +72,8 @@ fn views_through(tr: &Trainer, views: &[View], a: &Alignment) -> Vec<View> {
 }
 
 /// The aligned loss of `view` at (s, r, t) through a hand-built step context on an autodiff device; returns the
-/// loss and, when `grad`, its gradients with respect to s, r and t.
-fn aligned_loss(tr: &Trainer, view: &View, x: [[f32; 3]; 3], opts: &RenderOptions) -> (f64, Vec<[f32; 3]>) {
+/// loss and its gradients with respect to s, r and t, the avatar rendered `k` times finer than the view.
+fn aligned_loss(tr: &Trainer, view: &View, x: [[f32; 3]; 3], opts: &RenderOptions, k: usize) -> (f64, Vec<[f32; 3]>) {
     let device = tr.avatar.head.device().clone().autodiff();
     let params: Vec<Tensor<2>> = x.iter().map(|v| row(*v, &device).require_grad()).collect();
     let gaussians: Vec<Tensor<2>> = tr.avatar.gaussian_values().into_iter().map(Tensor::autodiff).collect();
@@ -99,7 +99,7 @@ fn aligned_loss(tr: &Trainer, view: &View, x: [[f32; 3]; 3], opts: &RenderOption
         head: &head,
         density_views: None,
     };
-    let loss = AlignedPseudoViewLoss::view_loss(&ctx, view, &params[0], &params[1], &params[2]);
+    let loss = AlignedPseudoViewLoss::view_loss(&ctx, view, [&params[0], &params[1], &params[2]], k);
     let value = loss.clone().into_scalar::<f32>() as f64;
     let grads = loss.backward();
     let g = params
@@ -123,7 +123,7 @@ fn the_aligned_loss_has_the_gradients_finite_differences_give() {
     // The smooth cut-off makes the renders differentiable everywhere (as in the renderer's own FD tests).
     let opts = RenderOptions { smooth_cutoff: 3e-3, ..tr.render_options() };
     let x = [[1.01, 1.0, 0.99], [0.01, -0.02, 0.015], [0.001, 0.0, -0.001]];
-    let (_, grad) = aligned_loss(&tr, &pseudo[0], x, &opts);
+    let (_, grad) = aligned_loss(&tr, &pseudo[0], x, &opts, 1);
     let eps = [1e-3f32, 1e-3, 2e-4];
     for p in 0..3 {
         for k in 0..3 {
@@ -131,7 +131,8 @@ fn the_aligned_loss_has_the_gradients_finite_differences_give() {
             let mut minus = x;
             plus[p][k] += eps[p];
             minus[p][k] -= eps[p];
-            let fd = (aligned_loss(&tr, &pseudo[0], plus, &opts).0 - aligned_loss(&tr, &pseudo[0], minus, &opts).0)
+            let fd = (aligned_loss(&tr, &pseudo[0], plus, &opts, 1).0
+                - aligned_loss(&tr, &pseudo[0], minus, &opts, 1).0)
                 / (2.0 * eps[p] as f64);
             let ad = grad[p][k] as f64;
             let scale = grad[p].iter().map(|g| g.abs() as f64).fold(0.0, f64::max);
@@ -139,6 +140,47 @@ fn the_aligned_loss_has_the_gradients_finite_differences_give() {
             assert!((ad - fd).abs() <= 0.05 * scale + 1e-6, "param {p} [{k}]: autodiff {ad:e} vs FD {fd:e}");
         }
     }
+}
+
+/// What a camera of `low`'s resolution records of the avatar: its render at a camera `k` times finer, each k×k
+/// block averaged on the host.
+fn area_sampled(tr: &Trainer, low: &View, k: usize) -> View {
+    let fine = low.camera.scaled(k as f32);
+    let g = tr.avatar.pose(&tr.avatar.gaussian_values(), &tr.avatar.head_values(), low.timestep).0;
+    let rgb = g.render(&fine, tr.background(), &tr.render_options(), None).rgb.try_into_vec_as::<f32>().unwrap();
+    let (w, h, fw) = (low.camera.width as usize, low.camera.height as usize, fine.width as usize);
+    let mut out = vec![0.0f32; w * h * 3];
+    for (y, x, c) in (0..h).flat_map(|y| (0..w).flat_map(move |x| (0..3).map(move |c| (y, x, c)))) {
+        let block = (0..k).flat_map(|dy| (0..k).map(move |dx| ((y * k + dy) * fw + x * k + dx) * 3 + c));
+        out[(y * w + x) * 3 + c] = block.map(|i| rgb[i]).sum::<f32>() / (k * k) as f32;
+    }
+    let image = Tensor::from_data(TensorData::new(out, [h, w, 3]), tr.avatar.head.device());
+    View { image, ..low.clone() }
+}
+
+#[test]
+fn at_a_low_resolution_the_supersampled_loss_is_least_at_the_true_scale_and_the_plain_one_at_a_smaller_one() {
+    let device = Device::flex();
+    let subject = load_subject(capture(), HeadModel::procedural(&device), true).unwrap();
+    let tr = trained(&subject, 150);
+    // A pseudo view of the avatar itself at a quarter of the rig's resolution, made as a camera makes it.
+    let low = View { camera: subject.train[0].camera.scaled(0.25), ..subject.train[0].clone() };
+    let pseudo = area_sampled(&tr, &low, 4);
+    let opts = tr.render_options();
+    let loss = |s: f32, k: usize| aligned_loss(&tr, &pseudo, [[s; 3], [0.0; 3], [0.0; 3]], &opts, k).0;
+    let scales = [0.94f32, 0.97, 1.0, 1.03];
+    let plain: Vec<f64> = scales.iter().map(|&s| loss(s, 1)).collect();
+    let fine: Vec<f64> = scales.iter().map(|&s| loss(s, 4)).collect();
+    eprintln!(
+        "{}x{} pseudo view; scales {scales:?}: plain {plain:.5?}, supersampled {fine:.5?}",
+        low.camera.width, low.camera.height
+    );
+    // Rendered 4× finer and box-filtered, the avatar reproduces the view (up to summation order) at s = 1.
+    assert!(fine[2] < 1e-5, "supersampled loss at the identity {}", fine[2]);
+    assert!(fine.iter().enumerate().all(|(i, &l)| i == 2 || l > 100.0 * fine[2]), "{fine:?}");
+    // Rendered at the view's own pixels, the rasteriser's screen-space dilation widens every splat: a smaller
+    // avatar fits better than the true one, which is the shrink ASA learnt from 64² pseudo views.
+    assert!(plain[1] < plain[2], "plain loss {plain:?}");
 }
 
 #[test]

@@ -79,11 +79,15 @@ fn fit_rejects_bad_configs_and_datasets_in_one_line() {
     );
     assert!(demo.contains("teleport"), "the demo config's stages line changed");
     let stage = write("stage.toml", &demo);
-    let cases: [(&Path, &str, &str); 4] = [
+    let fine = avatarback::avatar::config::DEMO_TOML.replace("\nsupersample = 4\n", "\nsupersample = 0\n");
+    assert!(fine.contains("supersample = 0"), "the demo config's supersample line changed");
+    let supersample = write("supersample.toml", &fine);
+    let cases: [(&Path, &str, &str); 5] = [
         (&malformed, "malformed.toml", "line 2"),
         (&syntax, "syntax.toml", "line 2"),
         (&unknown, "unknown.toml", "iterationz"),
         (&stage, "stage.toml", "teleport"),
+        (&supersample, "supersample.toml", "avatarback.supersample"),
     ];
     for (path, name, says) in cases {
         rejects(name, &["fit", "--quiet", "--config", s(path), "--out", s(&runs)], None, name, says);

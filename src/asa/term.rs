@@ -14,6 +14,7 @@ use crate::avatar::terms::{LossTerm, LrSchedule, StepContext, TermParameter};
 use crate::avatar::train::View;
 use crate::metrics::l1_loss;
 use crate::pipeline::artifacts::Alignment;
+use crate::tensor_ops::box_downsample;
 
 /// Names of the three parameters, in order.
 pub const PARAMETER_NAMES: [&str; 3] = ["scale", "rotation", "translation"];
@@ -32,6 +33,7 @@ pub struct AlignedPseudoViewLoss {
     weight: f64,
     views: Vec<View>,
     params: Vec<TermParameter>,
+    supersample: usize,
 }
 
 impl AlignedPseudoViewLoss {
@@ -44,7 +46,14 @@ impl AlignedPseudoViewLoss {
             .zip(values)
             .map(|(name, v)| TermParameter { group: ParamGroup::new(*name, row(v)), schedule })
             .collect();
-        Self { weight, views, params }
+        Self { weight, views, params, supersample: 1 }
+    }
+
+    /// The same term rendering the avatar `k` times finer than each pseudo view and box-filtering it down to the
+    /// view's pixels (`k` = 1: at the view's own resolution).
+    pub fn with_supersample(mut self, k: usize) -> Self {
+        self.supersample = k.max(1);
+        self
     }
 
     /// The current similarity.
@@ -52,17 +61,24 @@ impl AlignedPseudoViewLoss {
         alignment_of(&self.params)
     }
 
-    /// The unweighted loss of one view with the similarity (s, r, t), each \[1, 3\].
-    pub fn view_loss(ctx: &StepContext, view: &View, s: &Tensor<2>, r: &Tensor<2>, t: &Tensor<2>) -> Tensor<1> {
-        Self::weighted_view_loss(ctx, view, [s, r, t], 0.0)
+    /// The unweighted loss of one view with the similarity (s, r, t), each \[1, 3\], the avatar rendered `k` times
+    /// finer than the view and box-filtered down to it.
+    pub fn view_loss(ctx: &StepContext, view: &View, [s, r, t]: [&Tensor<2>; 3], k: usize) -> Tensor<1> {
+        Self::weighted_view_loss(ctx, view, [s, r, t], 0.0, k)
     }
 
     /// As [`AlignedPseudoViewLoss::view_loss`], for a loss that enters the total with `weight` (> 0: the view also
-    /// counts in the densification statistic while density control is on).
-    fn weighted_view_loss(ctx: &StepContext, view: &View, [s, r, t]: [&Tensor<2>; 3], weight: f64) -> Tensor<1> {
+    /// counts in the densification statistic while density control is on), rendered `k` times finer.
+    fn weighted_view_loss(
+        ctx: &StepContext,
+        view: &View,
+        [s, r, t]: [&Tensor<2>; 3],
+        weight: f64,
+        k: usize,
+    ) -> Tensor<1> {
         let map = |v: Tensor<2>| apply_similarity(v, s.clone(), r.clone(), t.clone());
-        let out = ctx.render_counted_view_mapped(view.timestep, &view.camera, &map, weight);
-        l1_loss(out.rgb, view.image.clone().autodiff())
+        let out = ctx.render_counted_view_mapped(view.timestep, &view.camera.scaled(k as f32), &map, weight);
+        l1_loss(box_downsample(out.rgb, k), view.image.clone().autodiff())
     }
 }
 
@@ -85,6 +101,6 @@ impl LossTerm for AlignedPseudoViewLoss {
 
     fn loss(&mut self, ctx: &StepContext, params: &[Tensor<2>]) -> Option<Tensor<1>> {
         let view = &self.views[((ctx.step - 1) % self.views.len() as u64) as usize];
-        Some(Self::weighted_view_loss(ctx, view, [&params[0], &params[1], &params[2]], self.weight))
+        Some(Self::weighted_view_loss(ctx, view, [&params[0], &params[1], &params[2]], self.weight, self.supersample))
     }
 }

@@ -247,6 +247,12 @@ impl FitConfig {
         if !(0.0..=1.0).contains(&t.lambda_dssim) {
             return Err(ConfigError::OutOfRange { field: "train.lambda_dssim", range: "in [0, 1]" });
         }
+        if !(1..=8).contains(&self.avatarback.supersample) {
+            return Err(ConfigError::OutOfRange { field: "avatarback.supersample", range: "1 to 8" });
+        }
+        if !(1..=8).contains(&self.avatarback.ssg.hybrid_supersample) {
+            return Err(ConfigError::OutOfRange { field: "avatarback.ssg.hybrid_supersample", range: "1 to 8" });
+        }
         if self.stages.is_empty() {
             return Err(ConfigError::NoStages);
         }

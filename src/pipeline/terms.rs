@@ -19,6 +19,7 @@ use crate::avatar::opacity_term::OpacityRegulariser;
 use crate::avatar::terms::{AlphaCoverage, LossTerm, LrSchedule, StepContext};
 use crate::avatar::train::{background_color, View};
 use crate::metrics::l1_loss;
+use crate::tensor_ops::box_downsample;
 
 /// Kinds this build knows.
 pub const KNOWN_TERMS: [&str; 5] =
@@ -129,12 +130,20 @@ fn aligned_pseudo_views(spec: &LossTermSpec, resources: &Resources) -> Result<Bo
 pub struct PseudoViewLoss {
     weight: f64,
     views: Vec<View>,
+    supersample: usize,
 }
 
 impl PseudoViewLoss {
     /// A term over prepared training views.
     pub fn from_views(weight: f64, views: Vec<View>) -> Self {
-        Self { weight, views }
+        Self { weight, views, supersample: 1 }
+    }
+
+    /// The same term rendering the avatar `k` times finer than each pseudo view and box-filtering it down to the
+    /// view's pixels (`k` = 1: at the view's own resolution).
+    pub fn with_supersample(mut self, k: usize) -> Self {
+        self.supersample = k.max(1);
+        self
     }
 
     fn new(spec: &LossTermSpec, pseudo: &PseudoViews, resources: &Resources) -> Result<Self, TermError> {
@@ -152,7 +161,7 @@ impl PseudoViewLoss {
         if pseudo.views.is_empty() {
             return Err(TermError::MissingResource { kind: spec.kind.clone(), what: "at least one pseudo view" });
         }
-        Ok(Self { weight: spec.weight, views: pseudo.to_views(&device, background_color(white)) })
+        Ok(Self::from_views(spec.weight, pseudo.to_views(&device, background_color(white))))
     }
 }
 
@@ -167,8 +176,9 @@ impl LossTerm for PseudoViewLoss {
 
     fn loss(&mut self, ctx: &StepContext, _params: &[Tensor<2>]) -> Option<Tensor<1>> {
         let view = &self.views[((ctx.step - 1) % self.views.len() as u64) as usize];
-        let out = ctx.render_counted_view(view.timestep, &view.camera, self.weight);
-        Some(l1_loss(out.rgb, view.image.clone().autodiff()))
+        let k = self.supersample;
+        let out = ctx.render_counted_view(view.timestep, &view.camera.scaled(k as f32), self.weight);
+        Some(l1_loss(box_downsample(out.rgb, k), view.image.clone().autodiff()))
     }
 }
 

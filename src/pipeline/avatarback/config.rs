@@ -28,6 +28,11 @@ pub struct AvatarBackConfig {
     /// Rounds K of the closed loop `ssg → synthesize → refine` (round k ≥ 2 re-inverts on renders of the avatar
     /// round k − 1 refined; its stage folders are `ssg-k`, `synthesize-k`, `refine-k`).
     pub rounds: usize,
+    /// `refine`'s pseudo-view loss (staged and joint) renders the avatar this many times finer than each pseudo view
+    /// and box-filters it down to the view's pixels (1–8; 1: rendered at them). At the generator's 64² the
+    /// rasteriser's fixed screen-space dilation widens a head by several percent, which ASA would otherwise absorb
+    /// by shrinking the avatar.
+    pub supersample: usize,
 }
 
 impl Default for AvatarBackConfig {
@@ -40,6 +45,7 @@ impl Default for AvatarBackConfig {
             synthesize: SynthesizeConfig::default(),
             refine: RefineConfig::default(),
             rounds: 1,
+            supersample: 4,
         }
     }
 }
@@ -75,6 +81,9 @@ pub struct SsgConfig {
     pub hybrid_azimuths: Vec<f32>,
     /// Elevation (degrees) of those renders.
     pub hybrid_elevation: f32,
+    /// Those renders are made this many times finer and box-filtered down to the generator's pixels (1–8; 1, the
+    /// default: rendered at them, which gave the better back views on both subjects it was measured on).
+    pub hybrid_supersample: usize,
     /// The inversion itself.
     pub invert: InvertConfig,
 }
@@ -85,6 +94,7 @@ impl Default for SsgConfig {
             real_views: 8,
             hybrid_azimuths: vec![-80.0, -70.0, 70.0, 80.0],
             hybrid_elevation: 0.0,
+            hybrid_supersample: 1,
             invert: InvertConfig { latent: Default::default(), ..InvertConfig::default() },
         }
     }

@@ -26,6 +26,7 @@ use crate::ssg::gcfsr::restore::{bicubic_tensor, restore_raw_in_graph};
 use crate::ssg::gcfsr::Gcfsr;
 use crate::ssg::invert::engine::render_views;
 use crate::ssg::invert::InversionView;
+use crate::tensor_ops::box_downsample;
 
 /// A pseudo camera: the generator's label and the same camera in the avatar's world, at a timestep.
 #[derive(Debug, Clone)]
@@ -66,6 +67,7 @@ pub struct JointPseudoViewLoss {
     w_index: Option<usize>,
     generator_layout: Option<ModuleLayout>,
     refiner_layout: Option<ModuleLayout>,
+    supersample: usize,
 }
 
 impl JointPseudoViewLoss {
@@ -107,7 +109,14 @@ impl JointPseudoViewLoss {
         }
         let raw = inputs.generator.settings.neural_rendering_resolution;
         let enlarge = bicubic_tensor(raw, res, &inputs.ws.device());
-        Self { weight, cfg, inputs, res, enlarge, params, w_index, generator_layout, refiner_layout }
+        Self { weight, cfg, inputs, res, enlarge, params, w_index, generator_layout, refiner_layout, supersample: 1 }
+    }
+
+    /// The same term rendering the avatar `k` times finer than the generated image and box-filtering it down to
+    /// the image's pixels (`k` = 1: at the image's own resolution).
+    pub fn with_supersample(mut self, k: usize) -> Self {
+        self.supersample = k.max(1);
+        self
     }
 
     /// The current similarity.
@@ -207,8 +216,9 @@ impl LossTerm for JointPseudoViewLoss {
         let (s, r, t) = (params[0].clone(), params[1].clone(), params[2].clone());
         let map = |v: Tensor<2>| apply_similarity(v, s.clone(), r.clone(), t.clone());
         let cam = &self.inputs.cameras[j];
-        let avatar = ctx.render_view_mapped(cam.timestep, &cam.camera, &map);
-        let loss = l1_loss(avatar.rgb, pseudo);
+        let k = self.supersample;
+        let avatar = ctx.render_view_mapped(cam.timestep, &cam.camera.scaled(k as f32), &map);
+        let loss = l1_loss(box_downsample(avatar.rgb, k), pseudo);
         Some(match anchor {
             Some(a) => loss + a.mul_scalar(self.cfg.anchor_weight),
             None => loss,

@@ -63,7 +63,8 @@ fn terms(
     if cfg.mode == RefineMode::Joint {
         let inputs = joint_inputs(ctx, round, pseudo, start, device)?;
         let res = inputs.cameras.first().map_or(0, |c| c.camera.width as usize);
-        terms.push(Box::new(JointPseudoViewLoss::new(cfg.pseudo_weight, cfg.joint, inputs, asa_schedule, res)));
+        let term = JointPseudoViewLoss::new(cfg.pseudo_weight, cfg.joint, inputs, asa_schedule, res);
+        terms.push(Box::new(term.with_supersample(ctx.config.avatarback.supersample)));
         let original = ctx.resources.baseline.as_ref().unwrap_or(avatar);
         terms.push(Box::new(HeadRegulariser::new(cfg.head_weight, original.head_values())));
         return Ok(terms);
@@ -72,9 +73,11 @@ fn terms(
     let views =
         if cfg.all_timesteps { at_every_timestep(avatar, &views, &timesteps_of(&ctx.subject.train)) } else { views };
     if cfg.asa {
-        terms.push(Box::new(AlignedPseudoViewLoss::new(cfg.pseudo_weight, views, start, asa_schedule, device)));
+        let term = AlignedPseudoViewLoss::new(cfg.pseudo_weight, views, start, asa_schedule, device);
+        terms.push(Box::new(term.with_supersample(ctx.config.avatarback.supersample)));
     } else {
-        terms.push(Box::new(PseudoViewLoss::from_views(cfg.pseudo_weight, views)));
+        let term = PseudoViewLoss::from_views(cfg.pseudo_weight, views);
+        terms.push(Box::new(term.with_supersample(ctx.config.avatarback.supersample)));
     }
     let original = ctx.resources.baseline.as_ref().unwrap_or(avatar);
     terms.push(Box::new(HeadRegulariser::new(cfg.head_weight, original.head_values())));

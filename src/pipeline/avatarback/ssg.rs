@@ -20,6 +20,7 @@ use crate::prior::Generator;
 use crate::ssg::invert::outputs::write_inversion;
 use crate::ssg::invert::views::{view_from_camera, Orbit};
 use crate::ssg::invert::{invert, InversionStep, InversionView};
+use crate::tensor_ops::box_downsample;
 
 /// Name of the stage.
 pub const NAME: &str = "ssg";
@@ -72,7 +73,8 @@ pub fn real_views(ctx: &StageContext, avatar: &Avatar, g: &Generator, t0: usize)
         .collect()
 }
 
-/// Renders of the avatar at timestep `t0` from generator cameras at `ssg.hybrid_azimuths`.
+/// Renders of the avatar at timestep `t0` from generator cameras at `ssg.hybrid_azimuths`, made
+/// `ssg.hybrid_supersample` times finer and box-filtered to the generator's pixels.
 fn avatar_views(ctx: &StageContext, avatar: &Avatar, g: &Generator, t0: usize) -> Vec<InversionView> {
     let cfg = &ctx.config.avatarback;
     let res = g.output_resolution();
@@ -85,7 +87,8 @@ fn avatar_views(ctx: &StageContext, avatar: &Avatar, g: &Generator, t0: usize) -
     for &az in &cfg.ssg.hybrid_azimuths {
         let label = orbit_label(az.to_radians(), cfg.ssg.hybrid_elevation.to_radians(), pivot, radius);
         let Some(camera) = label_camera(avatar, &cfg.frame, t0, &label, res as u32) else { continue };
-        let rgb = posed.render(&camera, background.clone(), &opts, None).rgb;
+        let k = cfg.ssg.hybrid_supersample;
+        let rgb = box_downsample(posed.render(&camera.scaled(k as f32), background.clone(), &opts, None).rgb, k);
         let name = format!("avatar {az}°");
         let mut view = view_from_camera(&name, &interleaved(&rgb), None, &camera, to_gen, orbit(g), res, [1.0; 3]);
         view.label = label;
