@@ -1,9 +1,11 @@
-//! `avatarback fit`: the main job. Reconstructs a GaussianAvatars-style avatar through the configured stages.
+//! `avatarback fit`: the main job. Runs the configured stages: `reconstruct` (a GaussianAvatars or SurFhead avatar
+//! from the frontal views), then AvatarBack's `ssg`, `synthesize` and `refine`, which complete the back of the head.
 //!
-//! With no arguments it runs the embedded demo: makes the procedural subject, trains on its frontal views and
-//! writes `runs/<name>/` (config, checkpoints, PLY, avatar, metrics, turntable, training curve). `--resume
-//! runs/<name>` continues a run from its newest intact checkpoint with the run's own config and data. SIGUSR1 (a
-//! cluster engine's warning before a time limit) writes a checkpoint at the next iteration and exits with 75.
+//! With no arguments it runs the embedded demo: makes the procedural subject, runs every stage with the built-in
+//! prior and refiner and writes `runs/<name>/` (config, checkpoints, `baseline/`, PLY, avatar, metrics,
+//! `comparison.png`, turntable, training curve). `--resume runs/<name>` continues a run from its newest intact
+//! checkpoint with the run's own config and data. SIGUSR1 (a cluster engine's warning before a time limit) writes a
+//! checkpoint at the next iteration and exits with 75.
 
 use std::path::PathBuf;
 

@@ -34,7 +34,7 @@ pub struct Cli {
 /// The subcommands.
 #[derive(Debug, Subcommand)]
 pub enum Command {
-    /// Reconstruct a GaussianAvatars-style avatar (the main job; no arguments = the embedded demo).
+    /// Fit a head avatar and complete its back: reconstruct, then AvatarBack (no arguments = the embedded demo).
     Fit(fit::Args),
     /// Draw a head from the PanoHead prior and render it around the yaw circle (PNGs + contact sheet).
     Generate(generate::Args),
