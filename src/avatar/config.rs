@@ -247,7 +247,7 @@ impl FitConfig {
         if !(0.0..=1.0).contains(&t.lambda_dssim) {
             return Err(ConfigError::OutOfRange { field: "train.lambda_dssim", range: "in [0, 1]" });
         }
-        if !(1..=8).contains(&self.avatarback.supersample) {
+        if self.avatarback.supersample.is_some_and(|k| !(1..=8).contains(&k)) {
             return Err(ConfigError::OutOfRange { field: "avatarback.supersample", range: "1 to 8" });
         }
         if !(1..=8).contains(&self.avatarback.ssg.hybrid_supersample) {

@@ -6,8 +6,9 @@
 //! stage, one view per iteration in a fixed cycle), `aligned_pseudo_views` (the same through ASA's learnable
 //! similarity, which the term trains; options `lr` (0.005), `min_lr` (0), `anneal_steps` (3000): Adam with cosine
 //! annealing, starting from an earlier stage's alignment or the identity) and `head_regulariser` (‖φ − φ_orig‖² on
-//! the fine-tuned head parameters, φ_orig = the avatar's values when the term is built). New kinds register in
-//! [`build_term`].
+//! the fine-tuned head parameters, φ_orig = the avatar's values when the term is built). Both pseudo-view kinds take
+//! `supersample` (1–8, default 1): the avatar drawn that many times finer and averaged down to the views' pixels,
+//! as `refine` draws it (`[avatarback] supersample`). New kinds register in [`build_term`].
 
 use burn::prelude::*;
 
@@ -98,8 +99,18 @@ fn float_option(spec: &LossTermSpec, key: &str, default: f64) -> Result<f64, Ter
     }
 }
 
+/// The `supersample` option of the pseudo-view kinds: an integer 1–8, default 1.
+fn supersample_option(spec: &LossTermSpec) -> Result<usize, TermError> {
+    match spec.options.get("supersample") {
+        None => Ok(1),
+        Some(v) => v.as_integer().filter(|k| (1..=8).contains(k)).map(|k| k as usize).ok_or_else(|| {
+            TermError::BadOption(format!("{}: options.supersample must be an integer from 1 to 8", spec.kind))
+        }),
+    }
+}
+
 fn aligned_pseudo_views(spec: &LossTermSpec, resources: &Resources) -> Result<Box<dyn LossTerm>, TermError> {
-    let known = ["lr", "min_lr", "anneal_steps", "white_background"];
+    let known = ["lr", "min_lr", "anneal_steps", "white_background", "supersample"];
     if let Some(k) = spec.options.keys().find(|k| !known.contains(&k.as_str())) {
         return Err(TermError::BadOption(format!("aligned_pseudo_views: unknown option {k:?}")));
     }
@@ -122,7 +133,8 @@ fn aligned_pseudo_views(spec: &LossTermSpec, resources: &Resources) -> Result<Bo
     let device = resources.avatar.as_ref().map_or_else(Device::flex, |a| a.head.device().clone());
     let views = pseudo.to_views(&device, background_color(white));
     let start = resources.alignment.unwrap_or_default();
-    Ok(Box::new(AlignedPseudoViewLoss::new(spec.weight, views, start, schedule, &device)))
+    let term = AlignedPseudoViewLoss::new(spec.weight, views, start, schedule, &device);
+    Ok(Box::new(term.with_supersample(supersample_option(spec)?)))
 }
 
 /// L1 between the avatar rendered at a pseudo view's camera (and timestep) and the pseudo image; iteration k uses
@@ -147,7 +159,7 @@ impl PseudoViewLoss {
     }
 
     fn new(spec: &LossTermSpec, pseudo: &PseudoViews, resources: &Resources) -> Result<Self, TermError> {
-        if let Some(k) = spec.options.keys().find(|k| k.as_str() != "white_background") {
+        if let Some(k) = spec.options.keys().find(|k| !["white_background", "supersample"].contains(&k.as_str())) {
             return Err(TermError::BadOption(format!("pseudo_views: unknown option {k:?}")));
         }
         let white = match spec.options.get("white_background") {
@@ -161,7 +173,8 @@ impl PseudoViewLoss {
         if pseudo.views.is_empty() {
             return Err(TermError::MissingResource { kind: spec.kind.clone(), what: "at least one pseudo view" });
         }
-        Ok(Self::from_views(spec.weight, pseudo.to_views(&device, background_color(white))))
+        let views = pseudo.to_views(&device, background_color(white));
+        Ok(Self::from_views(spec.weight, views).with_supersample(supersample_option(spec)?))
     }
 }
 
@@ -206,6 +219,12 @@ mod tests {
         assert!(matches!(missing, TermError::MissingResource { what: "pseudo views", .. }), "{missing}");
         let missing = build_term(&spec("head_regulariser", ""), &none).err().unwrap();
         assert!(matches!(missing, TermError::MissingResource { what: "an avatar", .. }), "{missing}");
+        for (options, ok) in
+            [("", Some(1)), ("supersample = 4", Some(4)), ("supersample = 0", None), ("supersample = 2.5", None)]
+        {
+            let got = supersample_option(&spec("pseudo_views", options)).ok();
+            assert_eq!(got, ok, "pseudo_views options {options:?}");
+        }
         let nan = LossTermSpec { weight: f64::NAN, ..spec("alpha_coverage", "") };
         assert!(matches!(build_term(&nan, &none), Err(TermError::NonFiniteWeight(_))));
     }

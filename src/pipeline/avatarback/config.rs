@@ -31,8 +31,22 @@ pub struct AvatarBackConfig {
     /// `refine`'s pseudo-view loss (staged and joint) renders the avatar this many times finer than each pseudo view
     /// and box-filters it down to the view's pixels (1–8; 1: rendered at them). At the generator's 64² the
     /// rasteriser's fixed screen-space dilation widens a head by several percent, which ASA would otherwise absorb
-    /// by shrinking the avatar.
-    pub supersample: usize,
+    /// by shrinking the avatar. Absent (the default): [`auto_supersample`] of the pseudo views' width.
+    pub supersample: Option<usize>,
+}
+
+impl AvatarBackConfig {
+    /// The supersampling of the pseudo-view render for pseudo views `width` pixels wide: the configured factor, or
+    /// [`auto_supersample`].
+    pub fn supersample_for(&self, width: u32) -> usize {
+        self.supersample.unwrap_or_else(|| auto_supersample(width))
+    }
+}
+
+/// The smallest factor that draws a `width`-pixel pseudo view at least 256 pixels across, at most 8: 4 for the
+/// built-in prior's 64², 1 for PanoHead's 512², whose pixels are already small next to the rasteriser's dilation.
+pub fn auto_supersample(width: u32) -> usize {
+    256usize.div_ceil(width.max(1) as usize).clamp(1, 8)
 }
 
 impl Default for AvatarBackConfig {
@@ -45,7 +59,7 @@ impl Default for AvatarBackConfig {
             synthesize: SynthesizeConfig::default(),
             refine: RefineConfig::default(),
             rounds: 1,
-            supersample: 4,
+            supersample: None,
         }
     }
 }
@@ -206,6 +220,15 @@ impl Default for JointConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_pseudo_view_render_is_supersampled_to_at_least_256_pixels_unless_the_config_says() {
+        let auto = AvatarBackConfig::default();
+        let widths = [16, 64, 100, 128, 256, 512];
+        assert_eq!(widths.map(|w| auto.supersample_for(w)), [8, 4, 3, 2, 1, 1]);
+        let fixed = AvatarBackConfig { supersample: Some(2), ..AvatarBackConfig::default() };
+        assert_eq!(widths.map(|w| fixed.supersample_for(w)), [2; 6]);
+    }
 
     #[test]
     fn back_angles_cover_90_to_270() {

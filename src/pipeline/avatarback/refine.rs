@@ -63,8 +63,9 @@ fn terms(
     if cfg.mode == RefineMode::Joint {
         let inputs = joint_inputs(ctx, round, pseudo, start, device)?;
         let res = inputs.cameras.first().map_or(0, |c| c.camera.width as usize);
+        let k = ctx.config.avatarback.supersample_for(res as u32);
         let term = JointPseudoViewLoss::new(cfg.pseudo_weight, cfg.joint, inputs, asa_schedule, res);
-        terms.push(Box::new(term.with_supersample(ctx.config.avatarback.supersample)));
+        terms.push(Box::new(term.with_supersample(k)));
         let original = ctx.resources.baseline.as_ref().unwrap_or(avatar);
         terms.push(Box::new(HeadRegulariser::new(cfg.head_weight, original.head_values())));
         return Ok(terms);
@@ -72,12 +73,13 @@ fn terms(
     let views = pseudo.to_views(device, background_color(ctx.config.train.white_background));
     let views =
         if cfg.all_timesteps { at_every_timestep(avatar, &views, &timesteps_of(&ctx.subject.train)) } else { views };
+    let k = ctx.config.avatarback.supersample_for(views.first().map_or(0, |v| v.camera.width));
     if cfg.asa {
         let term = AlignedPseudoViewLoss::new(cfg.pseudo_weight, views, start, asa_schedule, device);
-        terms.push(Box::new(term.with_supersample(ctx.config.avatarback.supersample)));
+        terms.push(Box::new(term.with_supersample(k)));
     } else {
         let term = PseudoViewLoss::from_views(cfg.pseudo_weight, views);
-        terms.push(Box::new(term.with_supersample(ctx.config.avatarback.supersample)));
+        terms.push(Box::new(term.with_supersample(k)));
     }
     let original = ctx.resources.baseline.as_ref().unwrap_or(avatar);
     terms.push(Box::new(HeadRegulariser::new(cfg.head_weight, original.head_values())));
